@@ -1,0 +1,1 @@
+"""The apparatus physics: source-mass gravity, trajectories, phases, magnetic fields."""

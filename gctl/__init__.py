@@ -1,0 +1,3 @@
+"""gctl: experiment control for measuring G by atom interferometry."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,58 @@
+"""Options and output helpers shared by every gctl subcommand."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from typing import Any
+
+from gctl.config.loader import ConfigError, load_apparatus
+from gctl.config.schema import ApparatusConfig
+
+
+class UserError(Exception):
+    """A problem the user can fix (bad input, bad file): one line, exit code 2, no traceback."""
+
+
+def add_config_options(parser: argparse.ArgumentParser) -> None:
+    """--preset / --config / --set, the same on every command that needs an apparatus."""
+    g = parser.add_argument_group("apparatus config")
+    g.add_argument("--preset", help="a shipped preset: config1 (default) or config2")
+    g.add_argument("--config", metavar="FILE", help="a TOML apparatus config file")
+    g.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a field, e.g. --set interferometer.T_s=0.2 (repeatable)",
+    )
+
+
+def add_json_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--json", action="store_true", help="machine-readable JSON output")
+
+
+def apparatus_from_args(args: argparse.Namespace) -> ApparatusConfig:
+    try:
+        return load_apparatus(args.preset, args.config, args.overrides)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+
+
+def _clean(value: Any) -> Any:
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [_clean(v) for v in value]
+    return value
+
+
+def print_json(data: Any) -> None:
+    """JSON to stdout (non-finite floats become null)."""
+    json.dump(_clean(data), sys.stdout, indent=2, sort_keys=False)
+    sys.stdout.write("\n")

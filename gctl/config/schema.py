@@ -1,0 +1,239 @@
+"""Pydantic schema of the apparatus configuration (SI units throughout).
+
+Frames (see docs/physics.md):
+- source-mass frame: z up, origin at the barycenter of the source mass in its *close* position
+  (Tables 1-3 of the paper). Cloud and interferometer coordinates are given in this frame.
+- coil frame: z up, origin at the bias-solenoid center (Table 4). A point at ``z_src`` in the
+  source-mass frame is at ``z_src + coils.source_frame_origin_z_m`` in the coil frame.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class Strict(BaseModel):
+    """Base for every config section: unknown keys, NaN and infinities are refused."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+Positive = Annotated[float, Field(gt=0)]
+NonNegative = Annotated[float, Field(ge=0)]
+
+
+class Constants(Strict):
+    """Physical constants, each with its source."""
+
+    G_m3_kg_s2: float = Field(
+        6.67430e-11, gt=0, description="Newtonian constant of gravitation, CODATA 2022"
+    )
+    hbar_J_s: float = Field(1.054571817e-34, gt=0, description="reduced Planck constant (exact)")
+    c_m_s: float = Field(299792458.0, gt=0, description="speed of light (exact)")
+    m_atom_kg: float = Field(
+        1.443160648e-25,
+        gt=0,
+        description="87Rb atomic mass: 86.909180531 u (AME2020) x 1.66053906892e-27 kg (CODATA 2022)",
+    )
+    wavelength_m: float = Field(
+        420.2989e-9,
+        gt=100e-9,
+        lt=2e-6,
+        description="87Rb 5S1/2 -> 6P3/2 vacuum wavelength, 1/(23792.591 cm^-1), NIST ASD",
+    )
+    zeeman_alpha_hz_g2: float = Field(
+        575.15, gt=0, description="87Rb clock-transition second-order Zeeman coefficient, Hz/G^2"
+    )
+
+
+class Environment(Strict):
+    """Earth's field at the apparatus: uniform g plus a vertical gradient."""
+
+    g_m_s2: float = Field(9.80665, gt=9.7, lt=9.9, description="local gravity (downward), m/s^2")
+    gravity_gradient_s2: float = Field(
+        3.086e-6,
+        ge=-1e-4,
+        le=1e-4,
+        description="d a_z / dz of the Earth's field (positive: g weakens upward), 1/s^2",
+    )
+
+
+class Element(Strict):
+    """A group of identical uniform vertical cylinders (solid or hollow).
+
+    The group holds ``n_z`` layers spaced ``pitch_z_m`` starting at ``z_m`` (center of the lowest
+    copy) and, per layer, ``n_phi`` copies on a ring of radius ``ring_radius_m`` at azimuths
+    ``phi0_deg + k * 360/n_phi``. ``subtract`` makes the group a cavity (negative density).
+    """
+
+    name: str
+    shape: Literal["solid_cylinder", "hollow_cylinder"]
+    material: str
+    density_kg_m3: float = Field(gt=0, le=30000)
+    radius_outer_m: Positive
+    radius_inner_m: NonNegative = 0.0
+    height_m: Positive
+    z_m: float = Field(ge=-50, le=50)
+    x_m: float = Field(0.0, ge=-50, le=50)
+    y_m: float = Field(0.0, ge=-50, le=50)
+    n_z: int = Field(1, ge=1, le=1000)
+    pitch_z_m: NonNegative = 0.0
+    n_phi: int = Field(1, ge=1, le=360)
+    ring_radius_m: NonNegative = 0.0
+    phi0_deg: float = Field(0.0, ge=-360, le=360)
+    subtract: bool = False
+    density_offsets_rel: list[Annotated[float, Field(ge=-0.1, le=0.1)]] | None = Field(
+        None, description="per-copy relative density offsets (inhomogeneity studies)"
+    )
+
+    @model_validator(mode="after")
+    def _check(self) -> Element:
+        if self.shape == "solid_cylinder" and self.radius_inner_m != 0.0:
+            raise ValueError("radius_inner_m must be 0 for a solid_cylinder")
+        if self.shape == "hollow_cylinder" and not 0 < self.radius_inner_m < self.radius_outer_m:
+            raise ValueError(
+                f"hollow_cylinder needs 0 < radius_inner_m < radius_outer_m "
+                f"(got {self.radius_inner_m} and {self.radius_outer_m})"
+            )
+        if self.n_z > 1 and self.pitch_z_m < self.height_m:
+            raise ValueError(
+                f"pitch_z_m ({self.pitch_z_m}) must be >= height_m ({self.height_m}) "
+                "so that copies do not overlap"
+            )
+        if self.n_phi > 1 and self.ring_radius_m == 0.0:
+            raise ValueError("n_phi > 1 needs ring_radius_m > 0")
+        n_copies = self.n_z * self.n_phi
+        if self.density_offsets_rel is not None and len(self.density_offsets_rel) != n_copies:
+            raise ValueError(
+                f"density_offsets_rel has {len(self.density_offsets_rel)} entries, "
+                f"expected n_z*n_phi = {n_copies}"
+            )
+        return self
+
+
+class MassPosition(Strict):
+    """A rigid displacement of the whole source mass from its close position."""
+
+    dx_m: float = Field(0.0, ge=-100, le=100)
+    dy_m: float = Field(0.0, ge=-100, le=100)
+    dz_m: float = Field(0.0, ge=-100, le=100)
+    removed: bool = Field(False, description="mass infinitely far (no field at all)")
+
+
+class Positions(Strict):
+    close: MassPosition = MassPosition()
+    far: MassPosition = MassPosition(removed=True)
+
+
+class SourceMass(Strict):
+    elements: list[Element] = Field(min_length=1)
+    origin: Literal["barycenter", "as_given"] = Field(
+        "barycenter",
+        description="'barycenter': shift all elements so the nominal barycenter is at 0",
+    )
+    positions: Positions = Positions()
+
+
+class Interferometer(Strict):
+    """Mach-Zehnder pi/2 - pi - pi/2 with pulses at t = 0, T, 2T (t = 0: first pulse)."""
+
+    T_s: float = Field(gt=0.001, le=2.0, description="pulse separation")
+    delta_t_s: float = Field(
+        1e-3, ge=-0.1, le=0.1, description="apogee time minus pi-pulse time (Delta_t)"
+    )
+    d_m: float = Field(gt=0, le=10, description="upper minus lower cloud start height")
+    z0_m: float = Field(ge=-10, le=10, description="lower cloud start, source-mass frame")
+    v0_m_s: float | None = Field(
+        None, gt=0, le=50, description="launch velocity at t=0; None: g (T + delta_t)"
+    )
+    raman_detuning_hz: float = Field(
+        0.0, ge=-1e9, le=1e9, description="Raman frequency step Delta nu at the pi pulse"
+    )
+    k_sign: Literal[1, -1] = Field(1, description="+1: k_eff points up; -1: down")
+    quadrature_nodes: int = Field(
+        24, ge=2, le=512, description="Gauss-Legendre nodes per interferometer half"
+    )
+
+
+class CloudOffsets(Strict):
+    """Barycenter offsets of one cloud from its nominal start (source-mass frame)."""
+
+    x_m: float = Field(0.0, ge=-0.1, le=0.1)
+    y_m: float = Field(0.0, ge=-0.1, le=0.1)
+    z_m: float = Field(0.0, ge=-0.1, le=0.1)
+    vx_m_s: float = Field(0.0, ge=-1, le=1)
+    vy_m_s: float = Field(0.0, ge=-1, le=1)
+    vz_m_s: float = Field(0.0, ge=-1, le=1)
+
+
+class Clouds(Strict):
+    """Gaussian clouds with radial symmetry (Tables 2 and 3 central values)."""
+
+    sigma_r_m: float = Field(3.0e-3, ge=0, le=0.05)
+    sigma_z_m: float = Field(3.0e-3, ge=0, le=0.05)
+    sigma_vr_m_s: float = Field(20e-3, ge=0, le=1)
+    sigma_vz_m_s: float = Field(3.0e-3, ge=0, le=1)
+    upper: CloudOffsets = CloudOffsets()
+    lower: CloudOffsets = CloudOffsets()
+    n_atoms: int = Field(1000, ge=1, le=10_000_000, description="atoms per cloud")
+
+
+class Solenoid(Strict):
+    """An ideal finite solenoid (current sheet) on the vertical axis, coil frame."""
+
+    length_m: Positive
+    radius_m: Positive
+    turns_per_m: Positive
+    current_a: float = Field(ge=-10, le=10)
+    center_z_m: float = Field(ge=-100, le=100)
+
+
+class Coils(Strict):
+    bias: Solenoid
+    short: Solenoid
+    pulse_start_after_pi_s: float = Field(0.0, ge=0, le=1)
+    pulse_duration_s: float = Field(4e-3, ge=0, le=1)
+    pulse_enabled: bool = True
+    source_frame_origin_z_m: float = Field(
+        ge=-100, le=100, description="source-mass frame origin in the coil frame"
+    )
+
+
+class Numerics(Strict):
+    gravity_method: Literal["fieldmap", "exact", "fast"] = Field(
+        "fieldmap", description="fieldmap: on-axis series in r; exact: element sum; fast: paper"
+    )
+    fieldmap_order: int = Field(3, ge=1, le=4, description="highest r^(2n) term of the series")
+    fieldmap_nodes: int = Field(48, ge=8, le=400, description="Chebyshev nodes per segment")
+    fieldmap_segment_m: float = Field(0.05, gt=0.001, le=1.0)
+    exact_azimuth_nodes: int = Field(64, ge=8, le=4096)
+
+
+class ApparatusConfig(Strict):
+    """The whole apparatus: what the model needs to compute phases."""
+
+    name: str = "custom"
+    description: str = ""
+    constants: Constants = Constants()
+    environment: Environment = Environment()
+    source_mass: SourceMass
+    interferometer: Interferometer
+    clouds: Clouds = Clouds()
+    coils: Coils
+    numerics: Numerics = Numerics()
+
+    @property
+    def k_eff_rad_m(self) -> float:
+        """Effective Raman wavenumber, 2 * 2 pi / lambda."""
+        return 4.0 * math.pi / self.constants.wavelength_m
+
+    @property
+    def v0_m_s(self) -> float:
+        """Launch velocity at the first pulse: v0 = g (T + Delta_t) unless given."""
+        i = self.interferometer
+        if i.v0_m_s is not None:
+            return i.v0_m_s
+        return self.environment.g_m_s2 * (i.T_s + i.delta_t_s)
