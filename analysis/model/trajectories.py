@@ -11,6 +11,7 @@ v_rec = k_sign * hbar * k_eff / m (signed along z). Horizontal motion is free: x
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -32,7 +33,12 @@ class Atoms:
 
     @classmethod
     def single(
-        cls, z_m: float, vz_m_s: float, x_m: float = 0.0, y_m: float = 0.0, vx_m_s: float = 0.0,
+        cls,
+        z_m: float,
+        vz_m_s: float,
+        x_m: float = 0.0,
+        y_m: float = 0.0,
+        vx_m_s: float = 0.0,
         vy_m_s: float = 0.0,
     ) -> Atoms:
         """One atom (a single-particle run)."""
@@ -62,7 +68,7 @@ class Quadrature:
     def on_intervals(cls, edges_s: list[float], n_per_interval: int) -> Quadrature:
         x, w = np.polynomial.legendre.leggauss(n_per_interval)
         ts, ws = [], []
-        for lo, hi in zip(edges_s[:-1], edges_s[1:], strict=True):
+        for lo, hi in itertools.pairwise(edges_s):
             if hi <= lo:
                 continue
             half = 0.5 * (hi - lo)

@@ -36,7 +36,7 @@ class Constants(Strict):
     m_atom_kg: float = Field(
         1.443160648e-25,
         gt=0,
-        description="87Rb atomic mass: 86.909180531 u (AME2020) x 1.66053906892e-27 kg (CODATA 2022)",
+        description="87Rb mass: 86.909180531 u (AME2020) x 1.66053906892e-27 kg (CODATA 2022)",
     )
     wavelength_m: float = Field(
         420.2989e-9,
@@ -154,7 +154,7 @@ class Interferometer(Strict):
     )
     k_sign: Literal[1, -1] = Field(1, description="+1: k_eff points up; -1: down")
     quadrature_nodes: int = Field(
-        24, ge=2, le=512, description="Gauss-Legendre nodes per interferometer half"
+        16, ge=2, le=512, description="Gauss-Legendre nodes per interferometer half"
     )
 
 
@@ -207,8 +207,17 @@ class Numerics(Strict):
         "fieldmap", description="fieldmap: on-axis series in r; exact: element sum; fast: paper"
     )
     fieldmap_order: int = Field(3, ge=1, le=4, description="highest r^(2n) term of the series")
-    fieldmap_nodes: int = Field(48, ge=8, le=400, description="Chebyshev nodes per segment")
-    fieldmap_segment_m: float = Field(0.05, gt=0.001, le=1.0)
+    fieldmap_nodes: int = Field(16, ge=4, le=400, description="Chebyshev nodes per segment")
+    fieldmap_segment_m: float = Field(0.01, gt=0.0005, le=1.0)
+    fieldmap_r_max_m: float = Field(
+        0.01, gt=0, le=0.05, description="largest distance from the axis the map serves"
+    )
+    fieldmap_margin_m: float = Field(
+        0.06, gt=0, le=1.0, description="map range beyond the nominal trajectories"
+    )
+    fieldmap_tolerance_rad: float = Field(
+        1e-9, gt=0, le=1e-3, description="map vs exact phase at probe atoms, else use exact"
+    )
     exact_azimuth_nodes: int = Field(64, ge=8, le=4096)
 
 

@@ -1,0 +1,102 @@
+"""Source-mass geometry: expand the config's element groups into flat arrays of cylinders.
+
+Every primitive is a uniform vertical solid cylinder; a hollow cylinder of radii (a, b) is the
+solid cylinder of radius b minus the one of radius a (same density), and a cavity has negative
+density. Coordinates: source-mass frame, z up (see gctl.config.schema).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gctl.config.schema import MassPosition, SourceMass
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Cylinders:
+    """Solid uniform vertical cylinders: centers (m), radii (m), heights (m), signed density."""
+
+    x_m: Array
+    y_m: Array
+    z_m: Array
+    radius_m: Array
+    height_m: Array
+    density_kg_m3: Array
+
+    def __len__(self) -> int:
+        return int(self.z_m.shape[0])
+
+    @property
+    def mass_kg(self) -> Array:
+        """Signed mass of each cylinder."""
+        return self.density_kg_m3 * np.pi * self.radius_m**2 * self.height_m
+
+    def total_mass_kg(self) -> float:
+        return float(self.mass_kg.sum())
+
+    def barycenter_m(self) -> tuple[float, float, float]:
+        m = self.mass_kg
+        total = m.sum()
+        return (
+            float((m * self.x_m).sum() / total),
+            float((m * self.y_m).sum() / total),
+            float((m * self.z_m).sum() / total),
+        )
+
+    def translated(self, dx_m: float, dy_m: float, dz_m: float) -> Cylinders:
+        return Cylinders(
+            self.x_m + dx_m,
+            self.y_m + dy_m,
+            self.z_m + dz_m,
+            self.radius_m,
+            self.height_m,
+            self.density_kg_m3,
+        )
+
+    @staticmethod
+    def concat(parts: list[Cylinders]) -> Cylinders:
+        fields = ("x_m", "y_m", "z_m", "radius_m", "height_m", "density_kg_m3")
+        return Cylinders(*(np.concatenate([getattr(p, f) for p in parts]) for f in fields))
+
+
+def expand(source: SourceMass, nominal_density: bool = False) -> Cylinders:
+    """Flatten the element groups into signed solid cylinders, in the config's own frame.
+
+    With ``nominal_density`` the per-copy density offsets are ignored (used for the barycenter
+    that defines the source-mass frame).
+    """
+    parts: list[Cylinders] = []
+    for el in source.elements:
+        iz, iphi = np.meshgrid(np.arange(el.n_z), np.arange(el.n_phi), indexing="ij")
+        iz, iphi = iz.ravel(), iphi.ravel()  # copy k = iz * n_phi + iphi
+        phi = np.deg2rad(el.phi0_deg) + 2.0 * np.pi * iphi / el.n_phi
+        x = el.x_m + el.ring_radius_m * np.cos(phi)
+        y = el.y_m + el.ring_radius_m * np.sin(phi)
+        z = el.z_m + el.pitch_z_m * iz
+        rho = np.full(iz.shape, el.density_kg_m3 * (-1.0 if el.subtract else 1.0))
+        if el.density_offsets_rel is not None and not nominal_density:
+            rho = rho * (1.0 + np.asarray(el.density_offsets_rel))
+        h = np.full(iz.shape, el.height_m)
+        parts.append(Cylinders(x, y, z, np.full(iz.shape, el.radius_outer_m), h, rho))
+        if el.radius_inner_m > 0.0:
+            parts.append(Cylinders(x, y, z, np.full(iz.shape, el.radius_inner_m), h, -rho))
+    return Cylinders.concat(parts)
+
+
+def frame_offset_m(source: SourceMass) -> tuple[float, float, float]:
+    """Shift that takes the config's coordinates to the source-mass frame."""
+    if source.origin == "as_given":
+        return (0.0, 0.0, 0.0)
+    bx, by, bz = expand(source, nominal_density=True).barycenter_m()
+    return (-bx, -by, -bz)
+
+
+def cylinders_at(source: SourceMass, position: MassPosition) -> Cylinders:
+    """The source mass at a named position, in the source-mass frame (close barycenter = 0)."""
+    ox, oy, oz = frame_offset_m(source)
+    return expand(source).translated(ox + position.dx_m, oy + position.dy_m, oz + position.dz_m)

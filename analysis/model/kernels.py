@@ -1,0 +1,104 @@
+"""Compiled hot loop: the gravity phase of many atoms through a FieldMap (numba).
+
+Same quantity as ``interferometer.potential_phase_rad(FieldMap, ...)`` (the numpy path, kept as
+the readable reference and tested against this one), fused into one pass per atom so that no
+(atoms x nodes) temporaries are built.
+"""
+
+from __future__ import annotations
+
+from math import factorial
+
+import numpy as np
+from numba import njit
+from numpy.typing import NDArray
+
+from analysis.model.fieldmap import FieldMap
+from analysis.model.trajectories import Atoms, Quadrature, Timing
+
+Array = NDArray[np.float64]
+
+
+@njit(cache=True, nogil=True)
+def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-untyped-def]
+    n_seg = coef.shape[1]
+    t = (z - z_min) / seg_m
+    if t < -1e-9 or t > n_seg + 1e-9:
+        return np.nan
+    s = min(max(int(np.floor(t)), 0), n_seg - 1)
+    u = 2.0 * (t - s) - 1.0
+    two_u = 2.0 * u
+    total = 0.0
+    r2n = 1.0
+    for n in range(coef.shape[0]):
+        b1 = 0.0
+        b2 = 0.0
+        for j in range(n_terms[n] - 1, 0, -1):
+            b1, b2 = coef[n, s, j] + two_u * b1 - b2, b1
+        total += a_n[n] * r2n * (coef[n, s, 0] + u * b1 - b2)
+        r2n *= r2
+    return total
+
+
+@njit(cache=True, nogil=True)
+def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_terms, a_n, out):  # type: ignore[no-untyped-def]
+    for i in range(z0.shape[0]):
+        acc = 0.0
+        for j in range(t.shape[0]):
+            tj = t[j]
+            x = x0[i] + vx[i] * tj
+            y = y0[i] + vy[i] * tj
+            zc = z0[i] + vz[i] * tj - 0.5 * g * tj * tj
+            r2 = x * x + y * y
+            za = zc + vr * min(tj, T)
+            zb = zc + vr * max(tj - T, 0.0)
+            ua = _potential(za, r2, z_min, seg_m, coef, n_terms, a_n)
+            ub = _potential(zb, r2, z_min, seg_m, coef, n_terms, a_n)
+            acc += w[j] * (ua - ub)
+        out[i] = acc
+
+
+class CompiledFieldMap:
+    """A FieldMap packed for the compiled kernel."""
+
+    def __init__(self, fmap: FieldMap) -> None:
+        self.fmap = fmap
+        n_orders = len(fmap.coefficients)
+        n_seg = fmap.coefficients[0].shape[0]
+        width = max(c.shape[1] for c in fmap.coefficients)
+        self.coef = np.zeros((n_orders, n_seg, width))
+        for n, c in enumerate(fmap.coefficients):
+            self.coef[n, :, : c.shape[1]] = c
+        self.n_terms = np.array([c.shape[1] for c in fmap.coefficients], dtype=np.int64)
+        self.a_n = np.array([(-1.0) ** n / (4.0**n * factorial(n) ** 2) for n in range(n_orders)])
+
+    def potential_phase_rad(
+        self, atoms: Atoms, timing: Timing, quad: Quadrature, m_over_hbar_s_m2: float
+    ) -> Array:
+        """-(m/hbar) int [U(x_a) - U(x_b)] dt per atom (see interferometer.py)."""
+        out = np.empty(len(atoms))
+        _phase_sums(
+            atoms.x_m,
+            atoms.y_m,
+            atoms.z_m,
+            atoms.vx_m_s,
+            atoms.vy_m_s,
+            atoms.vz_m_s,
+            quad.t_s,
+            quad.w_s,
+            timing.T_s,
+            timing.g_m_s2,
+            timing.v_rec_m_s,
+            self.fmap.z_min_m,
+            self.fmap.segment_m,
+            self.coef,
+            self.n_terms,
+            self.a_n,
+            out,
+        )
+        if np.isnan(out).any():
+            raise ValueError(
+                f"atoms left the field map range [{self.fmap.z_min_m:.4f}, "
+                f"{self.fmap.z_max_m:.4f}] m; enlarge it or use numerics.gravity_method='exact'"
+            )
+        return -m_over_hbar_s_m2 * out
