@@ -1,0 +1,94 @@
+"""Protocol messages: strict pydantic models, JSON on the wire (docs/protocol.md).
+
+Every message carries ``schema_version``; a receiver refuses versions it does not know. Units are
+SI and in the field names. Commands and acknowledgements use the same settings model: the command
+says what is requested, the acknowledgement what was actually applied (e.g. after quantization).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+SCHEMA_VERSION = 1
+KSign = Literal[1, -1]
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+class Message(BaseModel):
+    """Base of every wire message: strict types, no unknown keys, no NaN or infinity."""
+
+    model_config = ConfigDict(strict=True, extra="forbid", allow_inf_nan=False, frozen=True)
+
+    schema_version: Literal[1] = SCHEMA_VERSION
+
+
+M = TypeVar("M", bound=Message)
+
+
+class RamanSettings(Message):
+    """Raman lasers: frequency step at the pi pulse, k_eff direction, pulse separation."""
+
+    detuning_hz: Finite = Field(description="Raman frequency step Delta nu at the pi pulse")
+    k_sign: KSign = Field(description="+1: k_eff points up; -1: down")
+    T_s: Finite = Field(gt=0, description="pulse separation T")
+
+
+class SourceMassSettings(Message):
+    """Source-mass position; the reply comes when the move is finished."""
+
+    position: str = Field(min_length=1, max_length=32, description="e.g. 'close' or 'far'")
+
+
+class CoilSettings(Message):
+    """Bias solenoid and short (Phi_B) coil currents and the short-coil pulse window."""
+
+    bias_current_a: Finite
+    short_current_a: Finite
+    pulse_start_after_pi_s: Finite = Field(ge=0, description="pulse start after the pi pulse")
+    pulse_duration_s: Finite = Field(ge=0)
+    pulse_enabled: bool
+
+
+class ShotTrigger(Message):
+    """Take one shot. ``k_sign`` overrides the Raman direction for this shot only (k reversal
+    shot by shot without a Raman command in between); None keeps the Raman setting."""
+
+    shot_id: int = Field(ge=0)
+    k_sign: KSign | None = None
+
+
+class ShotResult(Message):
+    """One shot: both interferometers' normalized outputs and the state it was taken with."""
+
+    shot_id: int = Field(ge=0)
+    timestamp_s: Finite = Field(description="instrument time of the shot, Unix epoch")
+    p_upper: Finite = Field(description="upper interferometer normalized output (population)")
+    p_lower: Finite = Field(description="lower interferometer normalized output (population)")
+    n_atoms_upper: Finite = Field(ge=0, description="detected atoms, upper cloud")
+    n_atoms_lower: Finite = Field(ge=0, description="detected atoms, lower cloud")
+    mass_position: str
+    detuning_hz: Finite
+    k_sign: KSign
+    T_s: Finite
+    bias_current_a: Finite
+    short_current_a: Finite
+    pulse_start_after_pi_s: Finite
+    pulse_duration_s: Finite
+    pulse_enabled: bool
+
+
+ErrorCode = Literal["limit", "invalid", "state", "internal"]
+
+
+class ErrorReply(Message):
+    """Error reply to a command. ``limit`` names the refused limit, e.g. 'raman.detuning_hz'."""
+
+    code: ErrorCode
+    message: str
+    limit: str | None = None
+
+
+class Empty(Message):
+    """A request with no arguments (limits queries)."""

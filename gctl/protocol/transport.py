@@ -1,0 +1,64 @@
+"""Zenoh sessions for gctl nodes: loopback-only peers by default, always closed.
+
+Defaults overridden (NOTES-zenoh-mcap.md): multicast and gossip scouting off, explicit listen and
+connect endpoints (no ``tcp/[::]:0``), so a node only talks to the endpoints it is given.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import socket
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+
+import zenoh
+
+DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
+_ENDPOINT = re.compile(r"^(tcp|udp|quic|tls)/[^/\s]+:\d{1,5}$")
+
+
+def check_endpoint(endpoint: str) -> str:
+    """A Zenoh locator such as ``tcp/127.0.0.1:7447``."""
+    if not _ENDPOINT.match(endpoint):
+        raise ValueError(f"invalid endpoint {endpoint!r}: expected e.g. tcp/127.0.0.1:7447")
+    return endpoint
+
+
+def session_config(
+    listen: Sequence[str] = (), connect: Sequence[str] = (), lease_ms: int | None = None
+) -> zenoh.Config:
+    """Peer-mode config with only the given endpoints. ``lease_ms`` (on the node whose
+    liveliness others watch) bounds how long a hung node keeps its token."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in listen]))
+    conf.insert_json5("connect/endpoints", json.dumps([check_endpoint(e) for e in connect]))
+    if connect:
+        conf.insert_json5("connect/timeout_ms", "5000")
+        conf.insert_json5("connect/exit_on_failure", "true")
+    if lease_ms is not None:
+        conf.insert_json5("transport/link/tx/lease", str(int(lease_ms)))
+    return conf
+
+
+@contextmanager
+def open_session(
+    listen: Sequence[str] = (), connect: Sequence[str] = (), lease_ms: int | None = None
+) -> Iterator[zenoh.Session]:
+    """A Zenoh session that is closed on every exit path (an open one hangs interpreter exit)."""
+    session = zenoh.open(session_config(listen, connect, lease_ms))
+    try:
+        yield session
+    finally:
+        session.close()
+
+
+def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
+    """A TCP endpoint on a port that was free a moment ago (the listener should bind it soon)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        port = s.getsockname()[1]
+    return f"tcp/{host}:{port}"

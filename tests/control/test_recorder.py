@@ -1,0 +1,161 @@
+"""The MCAP recorder and the log reader, on real files (finished and from a killed writer)."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import textwrap
+import time
+from pathlib import Path
+
+from mcap.reader import make_reader
+
+from gctl import records
+from gctl.logfile import SHOT_COLUMNS, read_log
+from gctl.protocol.messages import RamanSettings, ShotResult
+from gctl.recorder import Recorder
+
+
+def shot(i: int) -> ShotResult:
+    return ShotResult(
+        shot_id=i,
+        timestamp_s=1.7e9 + i,
+        p_upper=0.5 + 1e-3 * (i % 7),
+        p_lower=0.4,
+        n_atoms_upper=1e6,
+        n_atoms_lower=1e6,
+        mass_position="close" if i % 2 else "far",
+        detuning_hz=1.0e8,
+        k_sign=1 if i % 3 else -1,
+        T_s=0.22,
+        bias_current_a=0.0099,
+        short_current_a=0.019,
+        pulse_start_after_pi_s=0.0,
+        pulse_duration_s=0.004,
+        pulse_enabled=True,
+    )
+
+
+def write_example(path: Path, n: int) -> None:
+    with Recorder(path) as rec:
+        rec.write(
+            records.RUN_START,
+            records.RunStart(
+                campaign="t",
+                rig="sim",
+                endpoint="tcp/127.0.0.1:1",
+                plan_toml="",
+                plan={},
+                apparatus={"name": "x"},
+                seeds={"backend": 1},
+                versions={"gctl": "0"},
+                git_revision=None,
+                argv=[],
+                started_unix_s=1.0,
+            ),
+        )
+        raman = RamanSettings(detuning_hz=1e8, k_sign=1, T_s=0.22)
+        rec.write(records.device_topic("raman", "cmd"), raman)
+        rec.write(records.device_topic("raman", "ack"), raman)
+        block = records.Block(
+            index=0,
+            kind="measure",
+            position="far",
+            detuning_hz=1e8,
+            k_sign=1,
+            k_reversal=False,
+            pulse_enabled=True,
+            first_shot_id=0,
+            n_shots=n // 2,
+        )
+        rec.write(records.BLOCKS, block)
+        for i in range(n):
+            rec.write(records.SHOTS, shot(i), publish_time_ns=int(shot(i).timestamp_s * 1e9))
+        rec.write(records.EVENTS, records.Event(kind="info", message="done", t_unix_s=2.0))
+        rec.write(
+            records.RUN_STOP,
+            records.RunStop(status="completed", message="", n_shots=n, stopped_unix_s=3.0),
+        )
+
+
+def test_standard_reader_sees_json_schema_channels(tmp_path: Path) -> None:
+    path = tmp_path / "log.mcap"
+    write_example(path, 50)
+    with path.open("rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        assert summary is not None
+        topics = {c.topic: c for c in summary.channels.values()}
+        assert set(topics) == {
+            "/run/start",
+            "/raman/cmd",
+            "/raman/ack",
+            "/blocks",
+            "/shots",
+            "/events",
+            "/run/stop",
+        }
+        for channel in topics.values():
+            assert channel.message_encoding == "json"
+            schema = summary.schemas[channel.schema_id]
+            assert schema.encoding == "jsonschema"
+            assert "properties" in json.loads(schema.data)
+        assert summary.schemas[topics["/shots"].schema_id].name == "ShotResult"
+        n = sum(1 for _ in reader.iter_messages(topics=["/shots"]))
+    assert n == 50
+
+
+def test_reader_columns(tmp_path: Path) -> None:
+    path = tmp_path / "log.mcap"
+    write_example(path, 40)
+    log = read_log(path)
+    assert not log.truncated
+    assert log.n_shots == 40
+    assert set(log.shots) == set(SHOT_COLUMNS) | {"block"}
+    assert log.shots["shot_id"].tolist() == list(range(40))
+    assert log.shots["k_sign"].dtype.kind == "i"
+    assert log.shots["mass_position"][1] == "close"
+    assert log.shots["block"].tolist() == [0] * 20 + [-1] * 20
+    assert log.run_start is not None and log.run_start.seeds == {"backend": 1}
+    assert log.run_stop is not None and log.run_stop.status == "completed"
+    assert [e.message for e in log.events] == ["done"]
+
+
+WRITER = textwrap.dedent(
+    """
+    import sys, time
+    sys.path.insert(0, {tests!r})
+    from test_recorder import shot
+    from gctl import records
+    from gctl.recorder import Recorder
+    rec = Recorder({path!r}, flush_interval_s=0.05)
+    i = 0
+    while True:
+        rec.write(records.SHOTS, shot(i))
+        i += 1
+        if i == 2000:
+            print("written", flush=True)
+        if i % 100 == 0:
+            time.sleep(0.005)
+    """
+)
+
+
+def test_killed_writer_is_recovered(tmp_path: Path) -> None:
+    path = tmp_path / "killed.mcap"
+    script = WRITER.format(tests=str(Path(__file__).parent), path=str(path))
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout is not None
+        assert proc.stdout.readline().strip() == "written"
+        time.sleep(0.3)
+    finally:
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+    log = read_log(path)
+    assert log.truncated
+    assert log.n_shots >= 2000
+    assert log.shots["shot_id"].tolist() == list(range(log.n_shots))
+    assert any("TRUNCATED" in line for line in log.summary_lines())
