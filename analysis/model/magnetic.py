@@ -1,0 +1,148 @@
+"""Second-order Zeeman phase of the clock states in the bias and short-coil fields.
+
+Field seen by an atom at coil-frame position r and time t (paper, "Magnetic fields"):
+
+    B(r, t) = B_bias(r) + [theta(t - t_on) - theta(t - t_off)] B_short(r),
+    t_on = T + coils.pulse_start_after_pi_s,  t_off = t_on + coils.pulse_duration_s,
+
+both ideal finite solenoids (analysis.model.solenoid); the short coil acts on every atom inside its
+field (the upper cloud near its centre, the lower cloud through the fringe field). The window is
+clipped to [T, 2T] (after the last pulse the field no longer changes the phase).
+
+Level shifts (h units) of the mF = 0 clock states: |F=2,0> at +alpha B^2 / 2, |F=1,0> at
+-alpha B^2 / 2, so the clock frequency shifts by alpha B^2 (alpha = constants.zeeman_alpha_hz_g2,
+1 G = 1e-4 T, i.e. alpha_SI = 1e8 alpha in Hz/T^2).
+
+Sign convention (project-wide): phi = -(1/hbar) int (E_a - E_b) dt, arm a kicked at t = 0. Atoms
+start in F=1; arm a is in F=2 on [0, T] and in F=1 on [T, 2T], arm b the opposite, so per atom
+
+    phi_B = -2 pi alpha [ int_0^T  (B^2(r_a) + B^2(r_b)) / 2 dt
+                        - int_T^2T (B^2(r_a) + B^2(r_b)) / 2 dt ]
+
+along the unperturbed arm paths r_a, r_b of analysis.model.trajectories. A pulse in the second half
+gives phi_B > 0. Gradiometer: Phi_B = <phi_B>_upper - <phi_B>_lower (paper's Eq. for Phi_B).
+
+Atoms are given in the source-mass frame; z_coil = z_src + coils.source_frame_origin_z_m.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from analysis.model.solenoid import solenoid_field_t
+from analysis.model.trajectories import Array, Atoms, Quadrature, Timing, arm_offsets, center_path
+from gctl.config.schema import ApparatusConfig, Coils, Constants, Solenoid
+
+GAUSS_T = 1e-4  # 1 G in tesla
+
+
+def coil_field_t(x_m: Array, y_m: Array, z_m: Array, coil: Solenoid) -> tuple[Array, Array, Array]:
+    """Field (T) of one configured solenoid at coil-frame points."""
+    return solenoid_field_t(
+        x_m,
+        y_m,
+        z_m,
+        coil.length_m,
+        coil.radius_m,
+        coil.turns_per_m,
+        coil.current_a,
+        coil.center_z_m,
+    )
+
+
+def pulse_window_s(T_s: float, coils: Coils) -> tuple[float, float]:
+    """Short-coil window [t_on, t_off] clipped to [T, 2T]; empty (t_on = t_off) when disabled."""
+    if not coils.pulse_enabled:
+        return T_s, T_s
+    t_on = min(T_s + coils.pulse_start_after_pi_s, 2.0 * T_s)
+    t_off = min(t_on + coils.pulse_duration_s, 2.0 * T_s)
+    return t_on, t_off
+
+
+def field_squared_t2(x_m: Array, y_m: Array, z_m: Array, coils: Coils, short_on: Array) -> Array:
+    """|B_bias + B_short|^2 (T^2) at coil-frame points of shape (N, M); the short coil only in
+    the columns where ``short_on`` (shape (M,)) is true."""
+    bx, by, bz = coil_field_t(x_m, y_m, z_m, coils.bias)
+    if np.any(short_on):
+        sx, sy, sz = coil_field_t(x_m[:, short_on], y_m[:, short_on], z_m[:, short_on], coils.short)
+        bx[:, short_on] += sx
+        by[:, short_on] += sy
+        bz[:, short_on] += sz
+    return bx * bx + by * by + bz * bz
+
+
+def zeeman_phase_rad(
+    atoms: Atoms, timing: Timing, coils: Coils, constants: Constants, n_nodes: int
+) -> Array:
+    """Per-atom second-order Zeeman phase phi_B (rad), shape (N,); see the module docstring.
+
+    Gauss-Legendre with ``n_nodes`` nodes on each of [0, T], [T, t_on], [t_on, t_off], [t_off, 2T]
+    (the field jumps at the window edges and the arms kink at T).
+    """
+    T = timing.T_s
+    t_on, t_off = pulse_window_s(T, coils)
+    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
+    x, y, z = center_path(atoms, quad.t_s, timing.g_m_s2)
+    z = z + coils.source_frame_origin_z_m
+    dz_a, dz_b = arm_offsets(quad.t_s, timing)
+    short_on = (quad.t_s > t_on) & (quad.t_s < t_off)
+    b2_mean = 0.5 * (
+        field_squared_t2(x, y, z + dz_a, coils, short_on)
+        + field_squared_t2(x, y, z + dz_b, coils, short_on)
+    )
+    sign = np.where(quad.t_s < T, 1.0, -1.0)
+    alpha_hz_t2 = constants.zeeman_alpha_hz_g2 / GAUSS_T**2
+    return -2.0 * math.pi * alpha_hz_t2 * (b2_mean @ (sign * quad.w_s))
+
+
+def gradiometer_magnetic_phase_rad(
+    atoms_upper: Atoms,
+    atoms_lower: Atoms,
+    timing: Timing,
+    coils: Coils,
+    constants: Constants,
+    n_nodes: int,
+) -> float:
+    """Phi_B = mean(phi_B upper) - mean(phi_B lower) (rad)."""
+    phi_up = zeeman_phase_rad(atoms_upper, timing, coils, constants, n_nodes)
+    phi_dw = zeeman_phase_rad(atoms_lower, timing, coils, constants, n_nodes)
+    return float(np.mean(phi_up) - np.mean(phi_dw))
+
+
+def timing_from_config(cfg: ApparatusConfig) -> Timing:
+    """T, g and the signed recoil velocity v_rec = k_sign hbar k_eff / m."""
+    c = cfg.constants
+    v_rec = cfg.interferometer.k_sign * c.hbar_J_s * cfg.k_eff_rad_m / c.m_atom_kg
+    return Timing(T_s=cfg.interferometer.T_s, g_m_s2=cfg.environment.g_m_s2, v_rec_m_s=v_rec)
+
+
+def nominal_atoms(
+    cfg: ApparatusConfig, dz_upper_m: float = 0.0, dz_lower_m: float = 0.0
+) -> tuple[Atoms, Atoms]:
+    """Single on-axis atoms at the nominal cloud starts (source-mass frame): lower at z0, upper
+    at z0 + d, both with v0 (cfg.v0_m_s); optional start-height shifts."""
+    z0 = cfg.interferometer.z0_m
+    upper = Atoms.single(z0 + cfg.interferometer.d_m + dz_upper_m, cfg.v0_m_s)
+    lower = Atoms.single(z0 + dz_lower_m, cfg.v0_m_s)
+    return upper, lower
+
+
+def nominal_magnetic_phase_rad(
+    cfg: ApparatusConfig,
+    coils: Coils | None = None,
+    dz_upper_m: float = 0.0,
+    dz_lower_m: float = 0.0,
+) -> float:
+    """Single-particle on-axis Phi_B (rad) at the nominal cloud starts; ``coils`` overrides
+    cfg.coils (coil studies), ``dz_*`` shift the start heights."""
+    upper, lower = nominal_atoms(cfg, dz_upper_m, dz_lower_m)
+    return gradiometer_magnetic_phase_rad(
+        upper,
+        lower,
+        timing_from_config(cfg),
+        coils if coils is not None else cfg.coils,
+        cfg.constants,
+        cfg.interferometer.quadrature_nodes,
+    )
