@@ -74,18 +74,25 @@ def field_squared_t2(x_m: Array, y_m: Array, z_m: Array, coils: Coils, short_on:
 
 
 def zeeman_phase_rad(
-    atoms: Atoms, timing: Timing, coils: Coils, constants: Constants, n_nodes: int
+    atoms: Atoms,
+    timing: Timing,
+    coils: Coils,
+    constants: Constants,
+    source_frame_origin_z_m: float,
+    n_nodes: int,
 ) -> Array:
     """Per-atom second-order Zeeman phase phi_B (rad), shape (N,); see the module docstring.
 
-    Gauss-Legendre with ``n_nodes`` nodes on each of [0, T], [T, t_on], [t_on, t_off], [t_off, 2T]
-    (the field jumps at the window edges and the arms kink at T).
+    Atoms in the source-mass frame, whose origin is at ``source_frame_origin_z_m`` in the coil
+    frame (normally coils.source_frame_origin_z_m). Gauss-Legendre with ``n_nodes`` nodes on each
+    of [0, T], [T, t_on], [t_on, t_off], [t_off, 2T] (the field jumps at the window edges and the
+    arms kink at T).
     """
     T = timing.T_s
     t_on, t_off = pulse_window_s(T, coils)
     quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
     x, y, z = center_path(atoms, quad.t_s, timing.g_m_s2)
-    z = z + coils.source_frame_origin_z_m
+    z = z + source_frame_origin_z_m
     dz_a, dz_b = arm_offsets(quad.t_s, timing)
     short_on = (quad.t_s > t_on) & (quad.t_s < t_off)
     b2_mean = 0.5 * (
@@ -103,11 +110,13 @@ def gradiometer_magnetic_phase_rad(
     timing: Timing,
     coils: Coils,
     constants: Constants,
+    source_frame_origin_z_m: float,
     n_nodes: int,
 ) -> float:
-    """Phi_B = mean(phi_B upper) - mean(phi_B lower) (rad)."""
-    phi_up = zeeman_phase_rad(atoms_upper, timing, coils, constants, n_nodes)
-    phi_dw = zeeman_phase_rad(atoms_lower, timing, coils, constants, n_nodes)
+    """Phi_B = mean(phi_B upper) - mean(phi_B lower) (rad); arguments as zeeman_phase_rad."""
+    args = (timing, coils, constants, source_frame_origin_z_m, n_nodes)
+    phi_up = zeeman_phase_rad(atoms_upper, *args)
+    phi_dw = zeeman_phase_rad(atoms_lower, *args)
     return float(np.mean(phi_up) - np.mean(phi_dw))
 
 
@@ -138,11 +147,13 @@ def nominal_magnetic_phase_rad(
     """Single-particle on-axis Phi_B (rad) at the nominal cloud starts; ``coils`` overrides
     cfg.coils (coil studies), ``dz_*`` shift the start heights."""
     upper, lower = nominal_atoms(cfg, dz_upper_m, dz_lower_m)
+    coils = coils if coils is not None else cfg.coils
     return gradiometer_magnetic_phase_rad(
         upper,
         lower,
         timing_from_config(cfg),
-        coils if coils is not None else cfg.coils,
+        coils,
         cfg.constants,
+        coils.source_frame_origin_z_m,
         cfg.interferometer.quadrature_nodes,
     )

@@ -38,6 +38,11 @@ TIMING = timing_from_config(CFG1)
 TWO_PI_ALPHA_SI = 2.0 * math.pi * CONSTANTS.zeeman_alpha_hz_g2 / GAUSS_T**2
 
 
+def _phi(atoms: Atoms, coils: Coils, n_nodes: int = 24) -> np.ndarray:
+    """Per-atom phi_B with the frame offset of ``coils``."""
+    return zeeman_phase_rad(atoms, TIMING, coils, CONSTANTS, coils.source_frame_origin_z_m, n_nodes)
+
+
 def _random_atoms(n: int, z0_m: float, seed: int = 1) -> Atoms:
     rng = np.random.default_rng(seed)
     return Atoms(
@@ -74,7 +79,7 @@ def test_uniform_bias_without_pulse_gives_no_phase() -> None:
     # Both halves carry 2 pi alpha B^2 T ~ 12 rad and cancel; the 10 km coil is uniform to
     # 1e-20 over the atoms' 0.3 m, so only rounding (~1e-14 rad) remains.
     coils = _uniform_coils(0.0099, 0.019, 0.0, 4e-3).model_copy(update={"pulse_enabled": False})
-    phi = zeeman_phase_rad(_random_atoms(50, -0.5), TIMING, coils, CONSTANTS, 24)
+    phi = _phi(_random_atoms(50, -0.5), coils)
     assert np.max(np.abs(phi)) < 1e-12
 
 
@@ -86,7 +91,7 @@ def test_uniform_fields_give_the_closed_form(start_s: float, tau_s: float) -> No
     b_b = float(solenoid_axis_field_t(0.0, 1e4, 0.06, 1000.0, 0.0099))
     b_s = float(solenoid_axis_field_t(0.0, 1e4, 0.03, 1000.0, 0.019))
     expected = TWO_PI_ALPHA_SI * ((b_b + b_s) ** 2 - b_b**2) * tau_s
-    phi = zeeman_phase_rad(_random_atoms(50, -0.5), TIMING, coils, CONSTANTS, 24)
+    phi = _phi(_random_atoms(50, -0.5), coils)
     assert np.max(np.abs(phi - expected)) < 1e-12 * 12.0  # rounding of the ~12 rad halves
 
 
@@ -95,12 +100,12 @@ def test_window_is_clipped_at_the_last_pulse() -> None:
     late = _uniform_coils(0.0099, 0.019, T - 1e-3, 4e-3)  # only 1 ms before 2T counts
     b_b = float(solenoid_axis_field_t(0.0, 1e4, 0.06, 1000.0, 0.0099))
     b_s = float(solenoid_axis_field_t(0.0, 1e4, 0.03, 1000.0, 0.019))
-    phi = zeeman_phase_rad(_random_atoms(5, -0.5), TIMING, late, CONSTANTS, 24)
+    phi = _phi(_random_atoms(5, -0.5), late)
     np.testing.assert_allclose(
         phi, TWO_PI_ALPHA_SI * ((b_b + b_s) ** 2 - b_b**2) * 1e-3, atol=1e-11
     )
     after = _uniform_coils(0.0099, 0.019, T, 4e-3)
-    phi = zeeman_phase_rad(_random_atoms(5, -0.5), TIMING, after, CONSTANTS, 24)
+    phi = _phi(_random_atoms(5, -0.5), after)
     assert np.max(np.abs(phi)) < 1e-12
 
 
@@ -109,7 +114,7 @@ def test_quadrature_converges() -> None:
     # the integrands are analytic in t on each interval, Gauss-Legendre converges geometrically.
     z0, d = CFG1.interferometer.z0_m, CFG1.interferometer.d_m
     for atoms in (_random_atoms(20, z0), _random_atoms(20, z0 + d)):
-        phis = [zeeman_phase_rad(atoms, TIMING, CFG1.coils, CONSTANTS, n) for n in (4, 8, 24, 64)]
+        phis = [_phi(atoms, CFG1.coils, n) for n in (4, 8, 24, 64)]
         errs = [np.max(np.abs(p - phis[-1])) for p in phis[:-1]]
         assert errs[0] > errs[1] > errs[2] or errs[1] < 1e-13
         assert errs[2] < 1e-12  # the config's 24 nodes per interval are converged
@@ -121,9 +126,7 @@ def test_phase_is_quadratic_in_the_short_coil_current() -> None:
     atoms = _random_atoms(10, CFG1.interferometer.z0_m + CFG1.interferometer.d_m)
 
     def phi(coils: Coils, current_a: float) -> np.ndarray:
-        return zeeman_phase_rad(
-            atoms, TIMING, with_short(coils, current_a=current_a), CONSTANTS, 24
-        )
+        return _phi(atoms, with_short(coils, current_a=current_a))
 
     i0 = CFG1.coils.short.current_a
     f0, fp, fm, f3 = (phi(CFG1.coils, i) for i in (0.0, i0, -i0, 3.0 * i0))
@@ -137,17 +140,13 @@ def test_phase_is_quadratic_in_the_short_coil_current() -> None:
 def test_lower_cloud_sees_the_fringe_field() -> None:
     upper, lower = nominal_atoms(CFG1)
     off = CFG1.coils.model_copy(update={"pulse_enabled": False})
-    fringe = [
-        float(zeeman_phase_rad(a, TIMING, CFG1.coils, CONSTANTS, 24)[0])
-        - float(zeeman_phase_rad(a, TIMING, off, CONSTANTS, 24)[0])
-        for a in (upper, lower)
-    ]
+    fringe = [float(_phi(a, CFG1.coils)[0]) - float(_phi(a, off)[0]) for a in (upper, lower)]
     # Lower cloud 0.24 m below the coil centre: B_s ~ 2 % of the centre value, phase ~ 1 %.
     assert 1e-3 * fringe[0] < fringe[1] < 2e-2 * fringe[0]
-    total = gradiometer_magnetic_phase_rad(upper, lower, TIMING, CFG1.coils, CONSTANTS, 24)
-    single = [
-        float(zeeman_phase_rad(a, TIMING, CFG1.coils, CONSTANTS, 24)[0]) for a in (upper, lower)
-    ]
+    total = gradiometer_magnetic_phase_rad(
+        upper, lower, TIMING, CFG1.coils, CONSTANTS, CFG1.coils.source_frame_origin_z_m, 24
+    )
+    single = [float(_phi(a, CFG1.coils)[0]) for a in (upper, lower)]
     assert total == single[0] - single[1]
 
 
@@ -158,10 +157,11 @@ def test_source_frame_offset_is_applied() -> None:
     coils = CFG1.coils.model_copy(
         update={"source_frame_origin_z_m": CFG1.coils.source_frame_origin_z_m + shift}
     )
-    ref = zeeman_phase_rad(upper, TIMING, CFG1.coils, CONSTANTS, 24)
-    np.testing.assert_allclose(
-        zeeman_phase_rad(moved, TIMING, coils, CONSTANTS, 24), ref, atol=1e-13
-    )
+    ref = _phi(upper, CFG1.coils)
+    np.testing.assert_allclose(_phi(moved, coils), ref, atol=1e-13)
+    origin = CFG1.coils.source_frame_origin_z_m + shift  # the explicit argument is the one used
+    explicit = zeeman_phase_rad(moved, TIMING, CFG1.coils, CONSTANTS, origin, 24)
+    np.testing.assert_allclose(explicit, ref, atol=1e-13)
 
 
 def test_presets_give_a_quarter_turn() -> None:
