@@ -23,6 +23,7 @@ from analysis.model.interferometer import (
     potential_phase_rad,
 )
 from analysis.model.kernels import CompiledFieldMap
+from analysis.model.magnetic import zeeman_phase_rad
 from analysis.model.trajectories import Atoms, Quadrature, Timing, apogee_height, mean_height_at
 from gctl.config.schema import ApparatusConfig, Clouds, Coils
 
@@ -56,8 +57,8 @@ class ApparatusModel:
         i = cfg.interferometer
         self.k_eff_rad_m = cfg.k_eff_rad_m
         self.m_over_hbar_s_m2 = c.m_atom_kg / c.hbar_J_s
-        self.v_rec_m_s = i.k_sign * c.hbar_J_s * self.k_eff_rad_m / c.m_atom_kg
-        self.timing = Timing(i.T_s, cfg.environment.g_m_s2, self.v_rec_m_s)
+        self.timing = Timing.from_config(cfg)
+        self.v_rec_m_s = self.timing.v_rec_m_s
         self.quadrature = Quadrature.mach_zehnder(i.T_s, i.quadrature_nodes)
         self._sources: dict[str, GravitySource | None] = {}
 
@@ -203,8 +204,6 @@ class ApparatusModel:
 
     def magnetic_phase_rad(self, atoms: Atoms, coils: Coils | None = None) -> Array:
         """Second-order Zeeman phase of bias and short coil, per atom."""
-        from analysis.model.magnetic import zeeman_phase_rad
-
         coils = coils or self.cfg.coils
         return zeeman_phase_rad(
             atoms,

@@ -120,13 +120,6 @@ def gradiometer_magnetic_phase_rad(
     return float(np.mean(phi_up) - np.mean(phi_dw))
 
 
-def timing_from_config(cfg: ApparatusConfig) -> Timing:
-    """T, g and the signed recoil velocity v_rec = k_sign hbar k_eff / m."""
-    c = cfg.constants
-    v_rec = cfg.interferometer.k_sign * c.hbar_J_s * cfg.k_eff_rad_m / c.m_atom_kg
-    return Timing(T_s=cfg.interferometer.T_s, g_m_s2=cfg.environment.g_m_s2, v_rec_m_s=v_rec)
-
-
 def nominal_atoms(
     cfg: ApparatusConfig, dz_upper_m: float = 0.0, dz_lower_m: float = 0.0
 ) -> tuple[Atoms, Atoms]:
@@ -151,7 +144,7 @@ def nominal_magnetic_phase_rad(
     return gradiometer_magnetic_phase_rad(
         upper,
         lower,
-        timing_from_config(cfg),
+        Timing.from_config(cfg),
         coils,
         cfg.constants,
         coils.source_frame_origin_z_m,

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gctl.config.schema import ApparatusConfig
+
 Array = NDArray[np.float64]
 
 
@@ -55,6 +57,13 @@ class Timing:
     T_s: float
     g_m_s2: float
     v_rec_m_s: float  # signed: positive when k_eff points up
+
+    @classmethod
+    def from_config(cls, cfg: ApparatusConfig) -> Timing:
+        """T, g and the signed recoil v_rec = k_sign hbar k_eff / m."""
+        c = cfg.constants
+        v_rec = cfg.interferometer.k_sign * c.hbar_J_s * cfg.k_eff_rad_m / c.m_atom_kg
+        return cls(cfg.interferometer.T_s, cfg.environment.g_m_s2, v_rec)
 
 
 @dataclass(frozen=True)

@@ -218,7 +218,9 @@ class Numerics(Strict):
     fieldmap_tolerance_rad: float = Field(
         1e-9, gt=0, le=1e-3, description="map vs exact phase at probe atoms, else use exact"
     )
-    exact_azimuth_nodes: int = Field(64, ge=8, le=4096)
+    exact_azimuth_nodes: int = Field(
+        24, ge=8, le=4096, description="azimuth nodes of the exact kernel (converged by 16)"
+    )
 
 
 class ApparatusConfig(Strict):

@@ -1,0 +1,33 @@
+"""Shared fixtures: resolved presets and their apparatus models (built once per session)."""
+
+from __future__ import annotations
+
+import pytest
+
+from analysis.model.apparatus import ApparatusModel
+from gctl.config import ApparatusConfig, load_apparatus
+
+
+@pytest.fixture(scope="session")
+def cfg1() -> ApparatusConfig:
+    return load_apparatus("config1")
+
+
+@pytest.fixture(scope="session")
+def cfg2() -> ApparatusConfig:
+    return load_apparatus("config2")
+
+
+@pytest.fixture(scope="session")
+def model1(cfg1: ApparatusConfig) -> ApparatusModel:
+    return ApparatusModel(cfg1)
+
+
+@pytest.fixture(scope="session")
+def model2(cfg2: ApparatusConfig) -> ApparatusModel:
+    return ApparatusModel(cfg2)
+
+
+@pytest.fixture(scope="session", params=["config1", "config2"])
+def model(request: pytest.FixtureRequest, model1: ApparatusModel, model2: ApparatusModel):
+    return model1 if request.param == "config1" else model2
