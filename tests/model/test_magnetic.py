@@ -23,18 +23,17 @@ from analysis.model.magnetic import (
     gradiometer_magnetic_phase_rad,
     nominal_atoms,
     nominal_magnetic_phase_rad,
-    timing_from_config,
     zeeman_phase_rad,
 )
 from analysis.model.solenoid import MU0_H_M, solenoid_axis_field_t
-from analysis.model.trajectories import Atoms, Quadrature, arm_offsets, center_path
+from analysis.model.trajectories import Atoms, Quadrature, Timing, arm_offsets, center_path
 from gctl.config import load_apparatus
 from gctl.config.schema import ApparatusConfig, Coils, Solenoid
 
 CFG1 = load_apparatus("config1")
 CFG2 = load_apparatus("config2")
 CONSTANTS = CFG1.constants
-TIMING = timing_from_config(CFG1)
+TIMING = Timing.from_config(CFG1)
 TWO_PI_ALPHA_SI = 2.0 * math.pi * CONSTANTS.zeeman_alpha_hz_g2 / GAUSS_T**2
 
 
