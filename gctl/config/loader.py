@@ -6,7 +6,7 @@ import tomllib
 from collections.abc import Iterable, Mapping
 from importlib import resources
 from pathlib import Path
-from typing import Any, TypeVar
+from typing import Any, TypeVar, get_args
 
 import tomli_w
 from pydantic import BaseModel, ValidationError
@@ -94,8 +94,51 @@ def _child(node: Any, part: str, where: list[str], item: str) -> Any:
     return node.setdefault(part, {})
 
 
-def format_validation_error(exc: ValidationError, data: Mapping[str, Any] | None = None) -> str:
-    """One line per problem: ``field.path = value: message``."""
+def _field_info(model: type[BaseModel], loc: tuple[Any, ...]) -> Any:
+    """The FieldInfo at ``loc`` (list indices skipped), or None."""
+    info = None
+    current: Any = model
+    for part in loc:
+        if isinstance(part, int):
+            continue
+        fields = getattr(current, "model_fields", None)
+        if not fields or part not in fields:
+            return None
+        info = fields[part]
+        ann = info.annotation
+        for arg in (*get_args(ann), ann):
+            for inner in (*get_args(arg), arg):
+                if isinstance(inner, type) and issubclass(inner, BaseModel):
+                    current = inner
+    return info
+
+
+def allowed_range(model: type[BaseModel], loc: tuple[Any, ...]) -> str:
+    """'allowed: 0.001 < x <= 2' from the field's numeric constraints, or ''."""
+    info = _field_info(model, loc)
+    if info is None:
+        return ""
+    lo = hi = ""
+    for m in info.metadata:
+        for attr, sym, side in (
+            ("gt", "<", "lo"),
+            ("ge", "<=", "lo"),
+            ("lt", "<", "hi"),
+            ("le", "<=", "hi"),
+        ):
+            bound = getattr(m, attr, None)
+            if bound is not None:
+                if side == "lo":
+                    lo = f"{bound} {sym} "
+                else:
+                    hi = f" {sym} {bound}"
+    if not (lo or hi):
+        return ""
+    return f" (allowed: {lo}{loc[-1]}{hi})"
+
+
+def format_validation_error(exc: ValidationError, model: type[BaseModel] | None = None) -> str:
+    """One line per problem: ``field.path = value: message (allowed: range)``."""
     lines = []
     for err in exc.errors():
         loc = ".".join(str(p) for p in err["loc"]) or "(top level)"
@@ -108,7 +151,8 @@ def format_validation_error(exc: ValidationError, data: Mapping[str, Any] | None
             continue
         value = err.get("input")
         shown = "" if isinstance(value, dict | list) else f" = {value!r}"
-        lines.append(f"{loc}{shown}: {msg}")
+        bounds = allowed_range(model, tuple(err["loc"])) if model is not None else ""
+        lines.append(f"{loc}{shown}: {msg}{bounds}")
     return "; ".join(lines)
 
 
@@ -117,7 +161,7 @@ def validate(model: type[M], data: Mapping[str, Any], what: str = "config") -> M
     try:
         return model.model_validate(data)
     except ValidationError as exc:
-        raise ConfigError(f"invalid {what}: {format_validation_error(exc, data)}") from None
+        raise ConfigError(f"invalid {what}: {format_validation_error(exc, model)}") from None
 
 
 def load_apparatus(

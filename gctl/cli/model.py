@@ -1,0 +1,73 @@
+"""`gctl model ...`: the apparatus model from the command line."""
+
+from __future__ import annotations
+
+import argparse
+
+from gctl.cli.common import (
+    add_config_options,
+    add_json_option,
+    apparatus_from_args,
+    print_json,
+)
+from gctl.config import to_toml
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("model", help="the apparatus physics model", description=__doc__)
+    msub = p.add_subparsers(dest="model_cmd", metavar="SUBCOMMAND", required=True)
+
+    show = msub.add_parser("show-config", help="print the resolved apparatus config as TOML")
+    add_config_options(show)
+    show.set_defaults(func=cmd_show_config)
+
+    phase = msub.add_parser(
+        "phase",
+        help="single-particle figures: Phi, Phi/G, gradient, Delta nu_0, Phi_B, apogees",
+    )
+    add_config_options(phase)
+    add_json_option(phase)
+    phase.set_defaults(func=cmd_phase)
+
+
+def cmd_show_config(args: argparse.Namespace) -> int:
+    print(to_toml(apparatus_from_args(args)), end="")
+    return 0
+
+
+def cmd_phase(args: argparse.Namespace) -> int:
+    from analysis.model.apparatus import ApparatusModel
+    from analysis.model.single_particle import single_particle_report
+
+    cfg = apparatus_from_args(args)
+    report = single_particle_report(ApparatusModel(cfg))
+    if args.json:
+        print_json({"preset": cfg.name, **report.as_dict()})
+        return 0
+    r = report
+    lines = [
+        f"apparatus: {cfg.name}  ({cfg.description})",
+        f"  T = {r.T_s * 1e3:.3f} ms, d = {r.d_m * 1e3:.2f} mm, z0 = {r.z0_m * 1e3:.2f} mm, "
+        f"v0 = {r.v0_m_s:.5f} m/s, k_eff = {r.k_eff_rad_m:.6e} rad/m (k_sign {r.k_sign:+d})",
+        f"  gravity: {r.gravity_method}"
+        + (
+            f" (map vs exact at probe atoms: {r.fieldmap_check_rad:.1e} rad)"
+            if r.fieldmap_check_rad is not None
+            else ""
+        ),
+        f"Phi (close - far)      = {r.phi_rad:+.9f} rad   (close {r.phi_close_rad:+.9f}, "
+        f"far {r.phi_far_rad:+.9f})",
+        f"Phi / G                = {r.phi_per_G_rad_kg_s2_m3:+.6e} rad kg s^2 m^-3",
+        f"gradient along baseline= {r.gamma_s2:+.6e} s^-2",
+        f"Earth-gradient phase   = {r.phi_earth_rad:+.6f} rad",
+        f"Delta nu_0 (source)    = {r.delta_nu0_hz / 1e6:+.6f} MHz",
+        f"Delta nu_0 close / far = {r.delta_nu0_close_hz / 1e6:+.6f} / "
+        f"{r.delta_nu0_far_hz / 1e6:+.6f} MHz (FC {r.delta_nu0_fc_hz / 1e6:+.6f} MHz)",
+        f"Phi_B                  = {r.phi_b_rad:+.6f} rad",
+        f"apogees (source frame) = upper {r.apogee_upper_m:+.5f} m, "
+        f"lower {r.apogee_lower_m:+.5f} m",
+        f"apogees (coil frame)   = upper {r.apogee_upper_coil_frame_m:+.5f} m, "
+        f"lower {r.apogee_lower_coil_frame_m:+.5f} m",
+    ]
+    print("\n".join(lines))
+    return 0
