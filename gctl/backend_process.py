@@ -1,0 +1,106 @@
+"""Run ``gctl backend serve`` as a child process: started, waited for, and always reaped.
+
+The child gets its own session (Ctrl-C in the terminal reaches only the parent, which then stops
+the run cleanly) and a stdin pipe it watches: if the parent dies without cleaning up, the pipe
+closes and the child exits by itself.
+"""
+
+from __future__ import annotations
+
+import selectors
+import subprocess
+import sys
+import time
+from collections.abc import Sequence
+from types import TracebackType
+
+READY = "gctl-backend ready"
+
+
+class BackendError(RuntimeError):
+    """The backend did not start (its stderr, shown in the terminal, says why)."""
+
+
+class BackendProcess:
+    """``with BackendProcess([...serve args...]) as b:`` starts the backend and waits until it
+    serves; leaving the block terminates it (SIGTERM, then SIGKILL after ``grace_s``)."""
+
+    def __init__(
+        self, serve_args: Sequence[str], ready_timeout_s: float = 120.0, grace_s: float = 5.0
+    ) -> None:
+        self.argv = [
+            sys.executable,
+            "-m",
+            "gctl",
+            "backend",
+            "serve",
+            *serve_args,
+            "--exit-on-stdin-eof",
+        ]
+        self.ready_timeout_s = ready_timeout_s
+        self.grace_s = grace_s
+        self.proc: subprocess.Popen[str] | None = None
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(
+            self.argv,
+            stdin=subprocess.PIPE,
+            stdout=subprocess.PIPE,
+            text=True,
+            start_new_session=True,
+        )
+
+    def wait_ready(self) -> str:
+        """Block until the backend prints its ready line; returns it."""
+        assert self.proc is not None and self.proc.stdout is not None
+        deadline = time.monotonic() + self.ready_timeout_s
+        with selectors.DefaultSelector() as sel:
+            sel.register(self.proc.stdout, selectors.EVENT_READ)
+            while True:
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise BackendError(f"backend not ready after {self.ready_timeout_s:.0f} s")
+                if sel.select(timeout=min(left, 0.5)):
+                    line = self.proc.stdout.readline()
+                    if line.startswith(READY):
+                        return line.strip()
+                    if not line:
+                        code = self.proc.wait()
+                        raise BackendError(f"backend exited with status {code} before serving")
+
+    def stop(self) -> int | None:
+        """Terminate and reap; returns the exit status (None if never started)."""
+        proc, self.proc = self.proc, None
+        if proc is None:
+            return None
+        for stream in (proc.stdin, proc.stdout):
+            if stream is not None:
+                stream.close()
+        if proc.poll() is None:
+            proc.terminate()
+            try:
+                proc.wait(timeout=self.grace_s)
+            except subprocess.TimeoutExpired:
+                proc.kill()
+        return proc.wait()
+
+    @property
+    def pid(self) -> int | None:
+        return self.proc.pid if self.proc is not None else None
+
+    def __enter__(self) -> BackendProcess:
+        self.start()
+        try:
+            self.wait_ready()
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.stop()

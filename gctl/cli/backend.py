@@ -1,0 +1,86 @@
+"""``gctl backend serve``: run the simulated instrument as a Zenoh node.
+
+The simulator is imported only when this command runs: nothing else in gctl loads it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+
+from gctl.backend_process import READY
+from gctl.cli.common import UserError, add_config_options, apparatus_from_args
+from gctl.protocol.keys import check_name
+from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("backend", help="the simulated instrument")
+    sub = parser.add_subparsers(dest="backend_command", metavar="ACTION", required=True)
+    serve = sub.add_parser(
+        "serve",
+        help="serve the raman, source_mass, coils and shot devices over Zenoh",
+        description="Serve a simulated rig. The apparatus config (--preset/--config/--set) is "
+        "what the analysis also believes; --truth-set changes only the simulated truth.",
+    )
+    serve.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
+    where = serve.add_mutually_exclusive_group()
+    where.add_argument("--listen", metavar="ENDPOINT", help=f"default {DEFAULT_ENDPOINT}")
+    where.add_argument("--connect", metavar="ENDPOINT", help="connect to a peer or router")
+    add_config_options(serve)
+    serve.add_argument(
+        "--truth-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="truth override, e.g. constants.G_m3_kg_s2=6.6760e-11 (repeatable)",
+    )
+    serve.add_argument("--sim-config", metavar="FILE", help="simulator config TOML")
+    serve.add_argument(
+        "--sim-set", action="append", default=[], metavar="KEY=VALUE", help="simulator override"
+    )
+    serve.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    serve.add_argument(
+        "--exit-on-stdin-eof",
+        action="store_true",
+        help="stop when stdin closes (a parent process holding the pipe has exited)",
+    )
+    serve.set_defaults(func=run_serve)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    from gctl.config.loader import ConfigError
+    from sim_backend.config import load_simulator_config
+    from sim_backend.instrument import Instrument
+    from sim_backend.node import serve
+
+    try:
+        rig = check_name(args.rig)
+        listen = [check_endpoint(args.listen or DEFAULT_ENDPOINT)] if not args.connect else []
+        connect = [check_endpoint(args.connect)] if args.connect else []
+        sim = load_simulator_config(args.sim_config, args.sim_set)
+    except (ValueError, ConfigError) as exc:
+        raise UserError(str(exc)) from None
+    args.overrides = [*args.overrides, *args.truth_set]
+    truth = apparatus_from_args(args)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.exit_on_stdin_eof:
+        threading.Thread(target=_stop_on_eof, args=(stop,), daemon=True).start()
+    instrument = Instrument(truth, sim, args.seed)
+    instrument.warm_up()
+    where = f"listen={listen[0]}" if listen else f"connect={connect[0]}"
+
+    def ready() -> None:
+        print(f"{READY} rig={rig} {where}", flush=True)
+
+    serve(instrument, rig, listen, connect, stop, ready)
+    return 0
+
+
+def _stop_on_eof(stop: threading.Event) -> None:
+    sys.stdin.read()
+    stop.set()

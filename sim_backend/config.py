@@ -1,0 +1,129 @@
+"""Configuration of the simulated instrument: noise, launch jitter, drifts, timing, limits.
+
+Everything the physics model does not know and a real rig adds. Defaults are realistic orders of
+magnitude for a Rb fountain gradiometer (docs/architecture.md, "Simulated instrument"). Loaded
+from TOML (``--sim-config``) with ``--sim-set key=value`` overrides, like the apparatus config.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from gctl.config.loader import apply_overrides, read_toml, validate
+from gctl.limits import CoilLimits, Range, SourceMassLimits
+
+
+class Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False, frozen=True)
+
+
+class Detection(Section):
+    """Outputs P = offset + (contrast/2) cos(phi) + noise, per interferometer."""
+
+    contrast_upper: float = Field(0.45, gt=0, lt=1)
+    contrast_lower: float = Field(0.45, gt=0, lt=1)
+    contrast_jitter_rel: float = Field(0.01, ge=0, le=0.5, description="shot-to-shot, relative")
+    offset_upper: float = Field(0.5, gt=0, lt=1)
+    offset_lower: float = Field(0.5, gt=0, lt=1)
+    noise_std: float = Field(2e-3, ge=0, le=0.1, description="technical detection noise on P")
+    projection_noise: bool = Field(True, description="add sqrt(P(1-P)/N) quantum projection noise")
+    atoms_mean: float = Field(1e6, gt=0, le=1e10, description="mean detected atoms per cloud")
+    atoms_jitter_rel: float = Field(0.05, ge=0, le=0.5)
+
+
+class Phases(Section):
+    """Random phases beyond the model."""
+
+    differential_noise_std_rad: float = Field(
+        1e-3, ge=0, le=1, description="non-common phase noise on the upper cloud per shot"
+    )
+    common_uniform: bool = Field(
+        True, description="common phase (retro-mirror vibrations) uniform over 2 pi"
+    )
+
+
+class Jitter(Section):
+    """Shot-to-shot launch jitter of each cloud (Gaussian, std), entered through the model."""
+
+    position_r_m: float = Field(100e-6, ge=0, le=0.01, description="horizontal barycentre")
+    position_z_m: float = Field(50e-6, ge=0, le=0.01)
+    velocity_r_m_s: float = Field(100e-6, ge=0, le=0.01)
+    velocity_z_m_s: float = Field(50e-6, ge=0, le=0.01)
+    width_rel: float = Field(0.01, ge=0, le=0.3, description="cloud widths (common to both)")
+    cloud_correlation: float = Field(
+        0.5, ge=0, le=1, description="correlation of the two clouds' barycentre jitter"
+    )
+
+
+class Drift(Section):
+    """Slow gradient-like drift of the differential phase (flips sign with k_eff):
+    rate * t + amplitude * sin(2 pi t / period + phase), t from the backend start."""
+
+    rate_rad_per_h: float = Field(2e-3, ge=-1, le=1)
+    sine_amplitude_rad: float = Field(1e-3, ge=0, le=1)
+    sine_period_s: float = Field(7200.0, gt=0)
+    sine_phase_rad: float = Field(0.0, ge=-7, le=7)
+
+
+class Clock(Section):
+    """Instrument time: each shot and each mass move advance it (simulated, not waited for)."""
+
+    cycle_time_s: float = Field(1.5, gt=0, le=60)
+    mass_move_time_s: float = Field(20.0, ge=0, le=3600)
+    start_unix_s: float | None = Field(None, ge=0, description="None: wall clock at start")
+
+
+class Table(Section):
+    """Physics evaluation. ``table``: per device state, the cloud-averaged phase of ``n_atoms``
+    atoms and its Jacobian in the 16 cloud parameters by central differences (cached); a shot adds
+    J . delta. ``per_shot``: sample a jittered cloud and run the model every shot (slow; the
+    reference the table is checked against, and the benchmark's naive baseline)."""
+
+    mode: Literal["table", "per_shot"] = "table"
+    n_atoms: int = Field(4000, ge=1, le=1_000_000)
+    n_atoms_magnetic: int = Field(
+        200, ge=1, le=1_000_000, description="atoms for the (costly, smooth) magnetic term"
+    )
+    step_position_m: float = Field(1e-4, gt=0, le=1e-2)
+    step_velocity_m_s: float = Field(1e-4, gt=0, le=1e-2)
+    step_width_rel: float = Field(1e-2, gt=0, le=0.2)
+
+
+class Quantization(Section):
+    """Resolution of the applied settings (the acknowledgement reports the applied value)."""
+
+    detuning_hz: float = Field(1e-3, ge=0, description="DDS frequency step")
+    current_a: float = Field(1e-7, ge=0, description="current-source DAC step")
+
+
+class Limits(Section):
+    """Device limits (gctl.limits); the Raman T range defaults to the apparatus T."""
+
+    detuning_hz: Range = Range(min=-500e6, max=500e6)
+    T_s: Range | None = None
+    source_mass: SourceMassLimits = SourceMassLimits()
+    coils: CoilLimits = CoilLimits()
+
+
+class SimulatorConfig(Section):
+    detection: Detection = Detection()
+    phases: Phases = Phases()
+    jitter: Jitter = Jitter()
+    drift: Drift = Drift()
+    clock: Clock = Clock()
+    table: Table = Table()
+    quantization: Quantization = Quantization()
+    limits: Limits = Limits()
+    initial_position: str = Field("far", description="source-mass position at start")
+
+
+def load_simulator_config(
+    path: Path | str | None = None, overrides: Iterable[str] = ()
+) -> SimulatorConfig:
+    """Defaults, or a TOML file, then ``key=value`` overrides; ConfigError names bad fields."""
+    data = read_toml(path) if path is not None else {}
+    return validate(SimulatorConfig, apply_overrides(data, overrides), "simulator config")

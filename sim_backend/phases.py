@@ -1,0 +1,198 @@
+"""Cloud-averaged interferometer phases of the simulated instrument, from the physics model.
+
+A cloud's phase is gravity (source mass + Earth gradient) + compensation + magnetic, averaged
+over its atoms (analysis.model.apparatus). k_eff reversal: one ApparatusModel per k_sign, built
+from the truth config with ``interferometer.k_sign`` replaced, so the recoil direction of the
+trajectories is right too (gravity and compensation flip sign, the magnetic phase does not).
+
+Shot-to-shot jitter enters through the model: ``delta`` holds 16 cloud parameters, the barycentre
+offsets of the upper (0-5) and lower (6-11) cloud in the order OFFSETS, then the relative changes
+of the four cloud widths (12-15, WIDTHS, common to both clouds).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.model.apparatus import ApparatusModel
+from analysis.model.trajectories import Atoms
+from gctl.config.schema import ApparatusConfig, Clouds, Coils
+from sim_backend.config import Table
+
+Array = NDArray[np.float64]
+Cloud = Literal["upper", "lower"]
+CLOUDS: tuple[Cloud, Cloud] = ("upper", "lower")
+OFFSETS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
+WIDTHS = ("sigma_r_m", "sigma_z_m", "sigma_vr_m_s", "sigma_vz_m_s")
+N_PARAMS = 2 * len(OFFSETS) + len(WIDTHS)
+_ATOM_FIELDS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
+
+
+@dataclass(frozen=True)
+class State:
+    """What the phases depend on: the applied device settings, as the model sees them."""
+
+    k_sign: int
+    position: Literal["close", "far"]
+    detuning_hz: float
+    coils: Coils
+
+
+def jittered_clouds(clouds: Clouds, delta: Array) -> Clouds:
+    """``clouds`` with the 16 parameters of ``delta`` added (offsets) or applied (widths)."""
+    n = len(OFFSETS)
+    upper = {f: getattr(clouds.upper, f) + float(delta[i]) for i, f in enumerate(OFFSETS)}
+    lower = {f: getattr(clouds.lower, f) + float(delta[n + i]) for i, f in enumerate(OFFSETS)}
+    widths = {f: getattr(clouds, f) * (1.0 + float(delta[2 * n + i])) for i, f in enumerate(WIDTHS)}
+    return clouds.model_copy(
+        update={
+            "upper": clouds.upper.model_copy(update=upper),
+            "lower": clouds.lower.model_copy(update=lower),
+            **widths,
+        }
+    )
+
+
+def _concat(parts: list[Atoms]) -> Atoms:
+    return Atoms(*(np.concatenate([getattr(p, f) for p in parts]) for f in _ATOM_FIELDS))
+
+
+Component = tuple[Literal["gravity", "compensation", "magnetic"], int, object]
+
+
+def components(state: State) -> tuple[Component, Component, Component]:
+    """The three phase terms of a state; each is cached on its own (a detuning change does not
+    recompute gravity)."""
+    return (
+        ("gravity", state.k_sign, state.position),
+        ("compensation", state.k_sign, state.detuning_hz),
+        ("magnetic", state.k_sign, state.coils),
+    )
+
+
+class Physics:
+    """One model per k_sign (built on first use) and per-atom phase terms."""
+
+    def __init__(self, truth: ApparatusConfig) -> None:
+        self.truth = truth
+        self._models: dict[int, ApparatusModel] = {}
+
+    def model(self, k_sign: int) -> ApparatusModel:
+        if k_sign not in self._models:
+            i = self.truth.interferometer.model_copy(update={"k_sign": k_sign})
+            cfg = self.truth.model_copy(update={"interferometer": i})
+            self._models[k_sign] = ApparatusModel(cfg)
+        return self._models[k_sign]
+
+    def warm_up(self, k_sign: int = 1) -> None:
+        """Build the model and its source fields now rather than at the first shot."""
+        m = self.model(k_sign)
+        for position in ("close", "far"):
+            m.source(position)
+
+    def term_rad(self, component: Component, atoms: Atoms) -> Array:
+        kind, k_sign, arg = component
+        m = self.model(k_sign)
+        if kind == "gravity":
+            return m.gravity_phase_rad(atoms, arg)  # type: ignore[arg-type]
+        if kind == "compensation":
+            return m.compensation_phase_rad(atoms, arg)  # type: ignore[arg-type]
+        return m.magnetic_phase_rad(atoms, arg)  # type: ignore[arg-type]
+
+
+def _group_means(phi: Array, n_groups: int) -> Array:
+    return phi.reshape(n_groups, -1).mean(axis=1)
+
+
+class PhaseTable:
+    """Cached cloud-averaged phases and their Jacobians (``Table.mode == "table"``)."""
+
+    def __init__(self, physics: Physics, table: Table, rng: np.random.Generator) -> None:
+        self.physics = physics
+        self.table = table
+        # Fixed standard normals: every state and every finite difference uses the same atoms.
+        sizes = {"gravity": table.n_atoms, "compensation": table.n_atoms}
+        self._sizes = sizes | {"magnetic": table.n_atoms_magnetic}
+        self._normals = {
+            (c, n): rng.standard_normal((6, n)) for c in CLOUDS for n in set(self._sizes.values())
+        }
+        self._terms: dict[Component, tuple[Array, Array]] = {}
+        self._states: dict[State, tuple[Array, Array]] = {}
+        n = len(OFFSETS)
+        steps = [table.step_position_m] * 3 + [table.step_velocity_m_s] * 3
+        self._steps = np.array(steps * 2 + [table.step_width_rel] * len(WIDTHS))
+        self._params = {
+            "upper": [*range(n), *range(2 * n, N_PARAMS)],
+            "lower": [*range(n, 2 * n), *range(2 * n, N_PARAMS)],
+        }
+        self._atoms: dict[tuple[int, Cloud, int], Atoms] = {}
+
+    def entry(self, state: State) -> tuple[Array, Array]:
+        """(phi0 of shape (2,), jacobian of shape (2, 16)) for upper and lower, cached."""
+        hit = self._states.get(state)
+        if hit is None:
+            terms = [self._term(c) for c in components(state)]
+            hit = np.sum([t[0] for t in terms], axis=0), np.sum([t[1] for t in terms], axis=0)
+            self._states[state] = hit
+        return hit
+
+    def _term(self, component: Component) -> tuple[Array, Array]:
+        hit = self._terms.get(component)
+        if hit is None:
+            hit = self._terms[component] = self._compute(component)
+        return hit
+
+    def _stencil(self, k_sign: int, cloud: Cloud, n_atoms: int) -> Atoms:
+        """The cloud at nominal parameters, then at +step and -step of each of its parameters."""
+        key = (k_sign, cloud, n_atoms)
+        if key not in self._atoms:
+            model = self.physics.model(k_sign)
+            clouds = model.cfg.clouds
+            normals = self._normals[(cloud, n_atoms)]
+            groups = [model.atoms_from_normals(cloud, normals, clouds)]
+            for p in self._params[cloud]:
+                for sign in (1.0, -1.0):
+                    d = np.zeros(N_PARAMS)
+                    d[p] = sign * self._steps[p]
+                    groups.append(
+                        model.atoms_from_normals(cloud, normals, jittered_clouds(clouds, d))
+                    )
+            self._atoms[key] = _concat(groups)
+        return self._atoms[key]
+
+    def _compute(self, component: Component) -> tuple[Array, Array]:
+        phi0 = np.zeros(2)
+        jac = np.zeros((2, N_PARAMS))
+        for row, cloud in enumerate(CLOUDS):
+            params = self._params[cloud]
+            atoms = self._stencil(component[1], cloud, self._sizes[component[0]])
+            phi = self.physics.term_rad(component, atoms)
+            means = _group_means(phi, 1 + 2 * len(params))
+            phi0[row] = means[0]
+            jac[row, params] = (means[1::2] - means[2::2]) / (2.0 * self._steps[params])
+        return phi0, jac
+
+    def phases_rad(self, state: State, delta: Array, rng: np.random.Generator) -> Array:
+        """Cloud phases (upper, lower) of one shot with parameter jitter ``delta``."""
+        phi0, jac = self.entry(state)
+        return phi0 + jac @ delta
+
+
+class PerShotPhysics:
+    """Fresh jittered atoms and a full model evaluation every shot (``mode == "per_shot"``)."""
+
+    def __init__(self, physics: Physics, table: Table) -> None:
+        self.physics = physics
+        self.table = table
+
+    def phases_rad(self, state: State, delta: Array, rng: np.random.Generator) -> Array:
+        model = self.physics.model(state.k_sign)
+        clouds = jittered_clouds(model.cfg.clouds, delta)
+        n = self.table.n_atoms
+        atoms = _concat([model.sample_atoms(c, rng, n, clouds) for c in CLOUDS])
+        phi = np.sum([self.physics.term_rad(c, atoms) for c in components(state)], axis=0)
+        return _group_means(phi, 2)
