@@ -1,0 +1,253 @@
+"""``gctl campaign run``: a campaign end to end (plan -> rig -> MCAP log -> G).
+
+Without ``--connect`` it starts the simulated instrument as a child process on a free loopback
+port and stops it on every exit path. Ctrl-C stops after the shots in flight and closes the log.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import threading
+import time
+from contextlib import ExitStack
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from gctl.cli.common import (
+    UserError,
+    add_config_options,
+    add_json_option,
+    apparatus_from_args,
+    print_json,
+)
+from gctl.config.loader import ConfigError
+
+if TYPE_CHECKING:
+    from gctl.sequencer.predict import Predictions
+    from gctl.sequencer.runner import Outcome
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("campaign", help="run measurement campaigns")
+    sub = parser.add_subparsers(dest="campaign_command", metavar="ACTION", required=True)
+    run = sub.add_parser(
+        "run",
+        help="run a campaign plan and print G",
+        description="Run PLAN (default: the shipped default plan) against a rig. Without "
+        "--connect, a simulated instrument is started as a child process.",
+    )
+    run.add_argument("plan", nargs="?", metavar="PLAN.toml", help="campaign plan (TOML)")
+    add_config_options(run)
+    run.add_argument("--out", metavar="LOG.mcap", help="log file (default campaign-<time>.mcap)")
+    run.add_argument("--connect", metavar="ENDPOINT", help="use a rig already running there")
+    run.add_argument("--shots", type=int, metavar="N", help="measurement shots (plan override)")
+    run.add_argument("--seed", type=int, metavar="S", help="embedded simulator's noise seed")
+    run.add_argument(
+        "--plan-set", action="append", default=[], metavar="KEY=VALUE", help="plan override"
+    )
+    run.add_argument(
+        "--truth-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="embedded simulator only: truth override, e.g. constants.G_m3_kg_s2=6.676e-11",
+    )
+    run.add_argument(
+        "--sim-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="embedded simulator only: simulator config override",
+    )
+    run.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_json_option(run)
+    run.set_defaults(func=run_campaign)
+    show = sub.add_parser("default-plan", help="print the shipped default plan (TOML)")
+    show.set_defaults(func=lambda _args: print(_default_plan(), end="") or 0)
+
+
+def _default_plan() -> str:
+    from gctl.sequencer.plan import default_plan_text
+
+    return default_plan_text()
+
+
+def _serve_args(args: argparse.Namespace, rig: str, endpoint: str, seed: int) -> list[str]:
+    out = ["--rig", rig, "--listen", endpoint, "--seed", str(seed)]
+    if args.preset:
+        out += ["--preset", args.preset]
+    if args.config:
+        out += ["--config", args.config]
+    for flag, values in (("--set", args.overrides), ("--truth-set", args.truth_set)):
+        for v in values:
+            out += [flag, v]
+    for v in args.sim_set:
+        out += ["--sim-set", v]
+    return out
+
+
+class _StopOnSigint:
+    """First Ctrl-C: set ``stop`` (the run ends after the shots in flight); second: abort."""
+
+    def __init__(self, stop: threading.Event) -> None:
+        self.stop = stop
+        self._old: Any = None
+
+    def __enter__(self) -> _StopOnSigint:
+        self._old = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, _sig: int, _frame: object) -> None:
+        if self.stop.is_set():
+            raise KeyboardInterrupt
+        self.stop.set()
+        print("\ngctl: stopping after the shots in flight (Ctrl-C again aborts)", file=sys.stderr)
+
+    def __exit__(self, *_exc: object) -> None:
+        signal.signal(signal.SIGINT, self._old)
+
+
+def run_campaign(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from gctl import provenance, records
+    from gctl.backend_process import BackendError, BackendProcess
+    from gctl.protocol.client import NoReplyError
+    from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
+    from gctl.recorder import Recorder
+    from gctl.sequencer.plan import load_plan
+    from gctl.sequencer.predict import Predictions
+    from gctl.sequencer.runner import PlanError, Sequencer
+
+    overrides = list(args.plan_set)
+    if args.shots is not None:
+        overrides.append(f"measurement.total_shots={args.shots}")
+    if args.seed is not None:
+        overrides.append(f"backend_seed={args.seed}")
+    try:
+        plan, plan_text = load_plan(args.plan, overrides)
+        endpoint = check_endpoint(args.connect) if args.connect else free_tcp_endpoint()
+    except (ConfigError, ValueError) as exc:
+        raise UserError(str(exc)) from None
+    if args.connect and (args.truth_set or args.sim_set or args.seed is not None):
+        raise UserError("--truth-set, --sim-set and --seed apply to the embedded simulator only")
+    cfg = apparatus_from_args(args)
+    out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
+    stop = threading.Event()
+    with ExitStack() as stack:
+        backend = None
+        if not args.connect:
+            backend = BackendProcess(_serve_args(args, plan.rig, endpoint, plan.backend_seed))
+            backend.start()
+            stack.callback(backend.stop)
+        predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
+        for position in ("close", "far"):  # build the model while the backend warms up
+            predictions.gravity_rad(position, plan.measurement.k_sign)
+        if backend is not None:
+            try:
+                backend.wait_ready()
+            except BackendError as exc:
+                raise UserError(str(exc)) from None
+        session = stack.enter_context(open_session(connect=[endpoint]))
+        seq = Sequencer(session, plan, cfg, predictions, stop)
+        try:
+            plan_cost = seq.prepare()
+        except (PlanError, NoReplyError) as exc:
+            raise UserError(str(exc)) from None
+        for line in plan_cost.summary_lines():
+            print(line, file=sys.stderr)
+        bar = tqdm(
+            total=plan_cost.n_shots,
+            unit="shot",
+            file=sys.stderr,
+            disable=args.no_progress,
+            dynamic_ncols=True,
+        )
+        stack.callback(bar.close)
+
+        def progress(n: int, note: str | None) -> None:
+            if n:
+                bar.update(n)
+            if note:
+                bar.set_postfix_str(note, refresh=False)
+
+        seq.progress = progress
+        with Recorder(out) as rec:
+            rec.write(
+                records.RUN_START,
+                records.RunStart(
+                    campaign=plan.name,
+                    rig=plan.rig,
+                    endpoint=endpoint,
+                    plan_toml=plan_text,
+                    plan=plan.model_dump(mode="json"),
+                    apparatus=cfg.model_dump(mode="json"),
+                    seeds={
+                        "backend": plan.backend_seed if backend else None,
+                        "model": plan.model_seed,
+                    },
+                    versions=provenance.versions(),
+                    git_revision=provenance.git_revision(),
+                    argv=sys.argv,
+                    started_unix_s=time.time(),
+                ),
+            )
+            with _StopOnSigint(stop):
+                outcome = seq.run(rec)
+            rec.write(
+                records.RUN_STOP,
+                records.RunStop(
+                    status=outcome.status,
+                    message=outcome.message,
+                    n_shots=outcome.n_shots,
+                    stopped_unix_s=time.time(),
+                ),
+            )
+        bar.close()
+    return _report(args, out, outcome, predictions)
+
+
+def _report(args: argparse.Namespace, out: Path, outcome: Outcome, predictions: Predictions) -> int:
+    """Read the log back, estimate G, print; the exit status follows the run status."""
+    from gctl.logfile import read_log
+    from gctl.sequencer.estimate import estimate_g
+
+    log = read_log(out)
+    estimate = estimate_g(log, predictions) if outcome.status != "fault" else None
+    if args.json:
+        print_json(
+            {
+                "log": str(out),
+                "status": outcome.status,
+                "message": outcome.message,
+                "n_shots": log.n_shots,
+                "scans": [s.model_dump(mode="json") for s in log.scans],
+                "estimate": None
+                if estimate is None
+                else {
+                    "G_m3_kg_s2": estimate.G_m3_kg_s2,
+                    "G_std_m3_kg_s2": estimate.G_std_m3_kg_s2,
+                    "ratio_to_nominal": estimate.ratio_to_nominal,
+                    "n_cycles": estimate.n_cycles,
+                    "method": estimate.method,
+                    "blocks": [vars(b) for b in estimate.blocks],
+                },
+            }
+        )
+    else:
+        for s in log.scans:
+            print(
+                f"Delta nu_0 {s.position:>5}: {s.delta_nu0_hz / 1e6:+.6f} +- "
+                f"{s.delta_nu0_std_hz / 1e6:.6f} MHz (model {s.model_delta_nu0_hz / 1e6:+.6f})"
+            )
+        if estimate is not None:
+            print("\n".join(estimate.summary_lines()))
+        elif outcome.status != "fault":
+            print("no G estimate: no complete close/far cycle")
+        print(f"log: {out} ({log.n_shots} shots, {outcome.status})")
+    if outcome.status == "fault":
+        print(f"gctl: fault: {outcome.message}", file=sys.stderr)
+        return 1
+    return 130 if outcome.status == "interrupted" else 0

@@ -1,0 +1,109 @@
+"""The campaign plan (TOML, docs/campaign-plan.md): what to measure, validated before anything
+runs. The plan is data; ``schedule`` expands it into blocks, the runner executes them."""
+
+from __future__ import annotations
+
+from importlib import resources
+from pathlib import Path
+from typing import Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from gctl.config.loader import ConfigError, apply_overrides, validate
+from gctl.config.schema import Strict
+
+Position = Literal["close", "far"]
+LETTERS: dict[str, Position] = {"C": "close", "F": "far"}
+MIN_SHOTS_PER_FIT = 6  # an ellipse has 5 parameters
+
+
+class ScanPlan(Strict):
+    """Delta nu_0 determination: at each position, blocks at the model-predicted Delta nu_0 plus
+    each offset; the residual phase is fitted linearly in the detuning."""
+
+    enabled: bool = True
+    positions: list[Position] = Field(["close", "far"], min_length=1)
+    offsets_hz: list[float] = Field(
+        [-2e6, -1e6, 0.0, 1e6, 2e6], min_length=2, description="around the predicted Delta nu_0"
+    )
+    shots_per_point: int = Field(200, ge=MIN_SHOTS_PER_FIT, le=1_000_000)
+    k_sign: Literal[1, -1] = 1
+
+    @field_validator("offsets_hz")
+    @classmethod
+    def _distinct(cls, v: list[float]) -> list[float]:
+        if len(set(v)) < 2:
+            raise ValueError("needs at least two distinct offsets for a linear fit")
+        return v
+
+
+class MeasurementPlan(Strict):
+    """Blocks alternating the mass in ``pattern`` (repeated), magnetic pulse on by default."""
+
+    pattern: str = Field("FCCF", min_length=2, max_length=64, description="C = close, F = far")
+    shots_per_block: int = Field(100, ge=MIN_SHOTS_PER_FIT, le=1_000_000)
+    total_shots: int = Field(8000, ge=MIN_SHOTS_PER_FIT, le=100_000_000)
+    k_sign: Literal[1, -1] = 1
+    k_reversal: bool = Field(False, description="reverse k_eff every other shot")
+    pulse_enabled: bool = True
+    detuning_offset_rel: float = Field(
+        0.0, ge=-0.05, le=0.05, description="run at (1 + x) Delta nu_0 (paper: 0.1-1 %)"
+    )
+
+    @field_validator("pattern")
+    @classmethod
+    def _letters(cls, v: str) -> str:
+        if set(v) - set(LETTERS) or len(set(v)) < 2:
+            raise ValueError(f"pattern {v!r}: use only C and F, both at least once")
+        return v
+
+    @model_validator(mode="after")
+    def _fits(self) -> MeasurementPlan:
+        min_shots = 2 * MIN_SHOTS_PER_FIT if self.k_reversal else MIN_SHOTS_PER_FIT
+        if self.shots_per_block < min_shots:
+            raise ValueError(f"shots_per_block must be >= {min_shots} (one ellipse fit per k)")
+        return self
+
+
+class InstrumentTiming(Strict):
+    """The rig's pace, for the duration estimate printed before the run (not enforced)."""
+
+    cycle_time_s: float = Field(1.5, gt=0, le=600)
+    mass_move_time_s: float = Field(20.0, ge=0, le=3600)
+
+
+class CampaignPlan(Strict):
+    name: str = "campaign"
+    description: str = ""
+    rig: str = Field("sim", description="rig name in the Zenoh key space")
+    scan: ScanPlan = ScanPlan()
+    measurement: MeasurementPlan = MeasurementPlan()
+    timing: InstrumentTiming = InstrumentTiming()
+    window: int = Field(32, ge=1, le=4096, description="shot triggers in flight")
+    model_atoms: int = Field(
+        1000, ge=1, le=1_000_000, description="atoms per cloud for model predictions"
+    )
+    model_seed: int = Field(0, ge=0, description="seed of the model's atom samples")
+    backend_seed: int = Field(0, ge=0, description="noise seed of an embedded simulator")
+
+
+def default_plan_text() -> str:
+    return resources.files("gctl.plans").joinpath("default.toml").read_text("utf-8")
+
+
+def load_plan(path: Path | str | None, overrides: list[str] = ()) -> tuple[CampaignPlan, str]:
+    """(validated plan, raw TOML text); ``None`` is the shipped default plan."""
+    import tomllib
+
+    if path is None:
+        text, where = default_plan_text(), "default plan"
+    else:
+        try:
+            text, where = Path(path).read_text("utf-8"), str(path)
+        except OSError as exc:
+            raise ConfigError(f"cannot read plan {path}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"{where}: not valid TOML: {exc}") from None
+    return validate(CampaignPlan, apply_overrides(data, overrides), f"plan {where}"), text
