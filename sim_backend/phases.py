@@ -181,6 +181,19 @@ class PhaseTable:
         phi0, jac = self.entry(state)
         return phi0 + jac @ delta
 
+    def direct_phases_rad(self, state: State, delta: Array) -> Array:
+        """The model itself at the jittered clouds, with the table's atoms: what
+        ``phases_rad`` approximates to first order (the check of the linearization)."""
+        out = np.zeros(2)
+        for row, cloud in enumerate(CLOUDS):
+            for component in components(state):
+                model = self.physics.model(state.k_sign)
+                n = self._sizes[component[0]]
+                clouds = jittered_clouds(model.cfg.clouds, delta)
+                atoms = model.atoms_from_normals(cloud, self._normals[(cloud, n)], clouds)
+                out[row] += float(np.mean(self.physics.term_rad(component, atoms)))
+        return out
+
 
 class PerShotPhysics:
     """Fresh jittered atoms and a full model evaluation every shot (``mode == "per_shot"``)."""

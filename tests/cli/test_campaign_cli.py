@@ -1,0 +1,131 @@
+"""``gctl campaign run`` end to end through the real CLI: backend child, Zenoh, MCAP, G."""
+
+from __future__ import annotations
+
+import os
+import re
+import signal
+import subprocess
+import threading
+import time
+from pathlib import Path
+
+from gctl.logfile import read_log
+
+GCTL = str(Path(__file__).resolve().parents[2] / ".venv" / "bin" / "gctl")
+FAST_SIM = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
+PLAN = """
+name = "test"
+model_atoms = 300
+[scan]
+offsets_hz = [-2.0e6, 0.0, 2.0e6]
+shots_per_point = 150
+[measurement]
+shots_per_block = 100
+"""
+G_TRUE = 6.67430e-11 * 1.01
+
+
+def write_plan(tmp_path: Path, text: str = PLAN) -> Path:
+    path = tmp_path / "plan.toml"
+    path.write_text(text)
+    return path
+
+
+def test_campaign_prints_g_and_recovers_a_changed_truth(tmp_path: Path) -> None:
+    out = tmp_path / "log.mcap"
+    argv = [GCTL, "campaign", "run", str(write_plan(tmp_path)), "--shots", "1600"]
+    argv += ["--out", str(out), "--truth-set", f"constants.G_m3_kg_s2={G_TRUE!r}", *FAST_SIM]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert "plan: 2500 shots in 22 blocks" in done.stderr
+    assert "shot/s" in done.stderr  # the progress bar
+    match = re.search(r"G = (\S+) \+- (\S+) m\^3.*G/G_nominal = (\S+),", done.stdout)
+    assert match, done.stdout
+    ratio, rel_std = float(match.group(3)), float(match.group(2)) / float(match.group(1))
+    assert abs(ratio - 1.01) < max(5 * rel_std, 3e-3)
+    assert "Delta nu_0 close" in done.stdout and "Delta nu_0   far" in done.stdout
+    log = read_log(out)
+    assert not log.truncated and log.n_shots == 2500
+    assert log.run_stop is not None and log.run_stop.status == "completed"
+    assert log.run_start is not None and log.run_start.plan["measurement"]["total_shots"] == 1600
+    assert {b.kind for b in log.blocks} == {"scan", "measure"}
+    assert len(log.scans) == 2
+
+
+def test_plan_outside_the_limits_is_refused_before_running(tmp_path: Path) -> None:
+    out = tmp_path / "log.mcap"
+    argv = [GCTL, "campaign", "run", str(write_plan(tmp_path)), "--out", str(out), *FAST_SIM]
+    argv += ["--set", "coils.short.current_a=0.8"]
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "coils.short_current_a: 0.8 A outside [-0.5, 0.5] A" in lines[0]
+    assert not out.exists()
+
+
+def test_bad_plan_is_one_line(tmp_path: Path) -> None:
+    plan = write_plan(tmp_path, '[measurement]\npattern = "CCXX"\n')
+    done = subprocess.run(
+        [GCTL, "campaign", "run", str(plan)], capture_output=True, text=True, timeout=60
+    )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1 and "measurement.pattern" in done.stderr
+
+
+def _children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
+    out = tmp_path / "log.mcap"
+    argv = [GCTL, "campaign", "run", str(write_plan(tmp_path)), "--shots", "1000000"]
+    proc = subprocess.Popen(
+        [*argv, "--out", str(out), *FAST_SIM],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    seen = threading.Event()
+    err: list[str] = []
+
+    def read_stderr() -> None:
+        assert proc.stderr is not None
+        while chunk := proc.stderr.read(64):
+            err.append(chunk)
+            if "shot/s" in "".join(err[-3:]):
+                seen.set()
+
+    reader = threading.Thread(target=read_stderr, daemon=True)
+    reader.start()
+    try:
+        assert seen.wait(60), "".join(err)
+        children = _children(proc.pid)
+        assert children, "the backend child should be running"
+        time.sleep(0.5)
+        proc.send_signal(signal.SIGINT)
+        stdout, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    reader.join(timeout=5)
+    assert proc.returncode == 130, "".join(err)
+    assert "stopping after the shots in flight" in "".join(err)
+    for child in children:
+        assert not os.path.exists(f"/proc/{child}"), "backend child not reaped"
+    log = read_log(out)
+    assert not log.truncated
+    assert log.run_stop is not None and log.run_stop.status == "interrupted"
+    assert log.run_stop.n_shots == log.n_shots > 0
+    assert [e.kind for e in log.events] == ["interrupt"]
+    assert f"({log.n_shots} shots, interrupted)" in stdout

@@ -1,0 +1,20 @@
+"""A real simulated backend process on a free loopback port, shared by the tests here."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+
+from gctl.backend_process import BackendProcess
+from gctl.protocol.transport import free_tcp_endpoint
+
+# Small phase tables: the tests check the plumbing, not the Monte Carlo.
+FAST_SIM = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
+
+
+@pytest.fixture(scope="session")
+def backend() -> Iterator[tuple[str, BackendProcess]]:
+    endpoint = free_tcp_endpoint()
+    with BackendProcess(["--rig", "sim", "--listen", endpoint, "--seed", "3", *FAST_SIM]) as b:
+        yield endpoint, b

@@ -1,0 +1,113 @@
+"""A minimal second implementation of the gctl protocol, written from docs/protocol.md with
+plain zenoh and json (no gctl imports): proves the sequencer talks to devices, not to the
+simulator. Shots lie on an ellipse whose phase is pi/2 plus a linear function of the detuning.
+
+Usage: python fake_rig.py ENDPOINT   (prints "ready" when serving; stops on SIGTERM)
+"""
+
+import json
+import math
+import random
+import signal
+import sys
+import threading
+
+import zenoh
+
+RIG = "sim"
+SLOPE_RAD_PER_HZ = -1.93e-8
+CENTRE_HZ = {"close": -16.9e6, "far": 53.3e6}
+state = {
+    "raman": {"schema_version": 1, "detuning_hz": 0.0, "k_sign": 1, "T_s": 0.22},
+    "source_mass": {"schema_version": 1, "position": "far"},
+    "coils": {
+        "schema_version": 1,
+        "bias_current_a": 0.0,
+        "short_current_a": 0.0,
+        "pulse_start_after_pi_s": 0.0,
+        "pulse_duration_s": 0.0,
+        "pulse_enabled": False,
+    },
+}
+limits = {
+    "raman": {
+        "schema_version": 1,
+        "detuning_hz": {"schema_version": 1, "min": -1e8, "max": 1e8},
+        "T_s": {"schema_version": 1, "min": 0.0, "max": 1.0},
+    },
+    "source_mass": {"schema_version": 1, "positions": ["close", "far"]},
+    "coils": {
+        "schema_version": 1,
+        "bias_current_a": {"schema_version": 1, "min": -1.0, "max": 1.0},
+        "short_current_a": {"schema_version": 1, "min": -1.0, "max": 1.0},
+        "pulse_start_after_pi_s": {"schema_version": 1, "min": 0.0, "max": 1.0},
+        "pulse_duration_s": {"schema_version": 1, "min": 0.0, "max": 1.0},
+    },
+}
+rng = random.Random(1)
+
+
+def command(device):
+    def handle(query):
+        request = json.loads(query.payload.to_bytes())
+        if device == "raman" and abs(request["detuning_hz"]) > 1e8:
+            error = {"schema_version": 1, "code": "limit", "message": "too far", "limit": "x"}
+            query.reply_err(json.dumps(error))
+            return
+        state[device] = request
+        query.reply(query.key_expr, json.dumps(request))
+
+    return handle
+
+
+def limits_of(device):
+    return lambda query: query.reply(query.key_expr, json.dumps(limits[device]))
+
+
+def shot(query):
+    trigger = json.loads(query.payload.to_bytes())
+    raman, coils = state["raman"], state["coils"]
+    position = state["source_mass"]["position"]
+    k_sign = trigger.get("k_sign") or raman["k_sign"]
+    phi = math.pi / 2 + SLOPE_RAD_PER_HZ * (raman["detuning_hz"] - CENTRE_HZ[position])
+    common = rng.uniform(0.0, 2.0 * math.pi)
+    result = {
+        "schema_version": 1,
+        "shot_id": trigger["shot_id"],
+        "timestamp_s": 1.7e9 + trigger["shot_id"],
+        "p_upper": 0.5 + 0.2 * math.cos(common + phi) + rng.gauss(0.0, 1e-3),
+        "p_lower": 0.5 + 0.2 * math.cos(common) + rng.gauss(0.0, 1e-3),
+        "n_atoms_upper": 1e6,
+        "n_atoms_lower": 1e6,
+        "mass_position": position,
+        "detuning_hz": raman["detuning_hz"],
+        "k_sign": k_sign,
+        "T_s": raman["T_s"],
+        **{k: v for k, v in coils.items() if k != "schema_version"},
+    }
+    query.reply(query.key_expr, json.dumps(result))
+
+
+def main():
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf.insert_json5("scouting/gossip/enabled", "false")
+    conf.insert_json5("listen/endpoints", json.dumps([sys.argv[1]]))
+    stop = threading.Event()
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    with zenoh.open(conf) as session:
+        keep = [session.declare_queryable(f"gctl/{RIG}/shot/cmd", shot)]
+        for device in ("raman", "source_mass", "coils"):
+            keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/cmd", command(device)))
+            keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/limits", limits_of(device)))
+        token = session.liveliness().declare_token(f"gctl/{RIG}/node/fake_rig")
+        print("ready", flush=True)
+        while not stop.wait(0.1):
+            pass
+        token.undeclare()
+        keep.clear()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,134 @@
+"""The simulated backend over real Zenoh, from a second process: limits, errors, publications,
+liveliness."""
+
+from __future__ import annotations
+
+import threading
+import time
+
+import pytest
+import zenoh
+
+from gctl.backend_process import BackendProcess
+from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
+from gctl.protocol import keys
+from gctl.protocol.client import RequestError, RigClient
+from gctl.protocol.messages import (
+    CoilSettings,
+    RamanSettings,
+    ShotResult,
+    ShotTrigger,
+    SourceMassSettings,
+)
+from gctl.protocol.transport import free_tcp_endpoint, open_session
+
+COILS = CoilSettings(
+    bias_current_a=0.0099,
+    short_current_a=0.019,
+    pulse_start_after_pi_s=0.0,
+    pulse_duration_s=0.004,
+    pulse_enabled=True,
+)
+
+
+def test_limits_are_served_and_enforced(backend: tuple[str, BackendProcess]) -> None:
+    endpoint, _ = backend
+    with open_session(connect=[endpoint]) as session:
+        rig = RigClient(session, "sim")
+        rig.wait_ready(timeout_s=10)
+        raman_limits = rig.limits("raman", RamanLimits)
+        assert raman_limits.T_s.min == raman_limits.T_s.max == 0.22
+        assert rig.limits("source_mass", SourceMassLimits).positions == ["close", "far"]
+        assert rig.limits("coils", CoilLimits).short_current_a.max == 0.5
+        refused = [
+            ("raman", RamanSettings(detuning_hz=6e8, k_sign=1, T_s=0.22), "raman.detuning_hz"),
+            ("raman", RamanSettings(detuning_hz=0.0, k_sign=1, T_s=0.3), "raman.T_s"),
+            ("source_mass", SourceMassSettings(position="middle"), "source_mass.positions"),
+            (
+                "coils",
+                COILS.model_copy(update={"short_current_a": 0.8}),
+                "coils.short_current_a",
+            ),
+        ]
+        for device, message, limit in refused:
+            with pytest.raises(RequestError) as err:
+                rig.command(device, message, type(message))  # type: ignore[arg-type]
+            assert err.value.error.code == "limit"
+            assert err.value.error.limit == limit
+            assert limit in str(err.value)
+        with pytest.raises(RequestError, match="invalid"):
+            rig.command("raman", SourceMassSettings(position="far"), RamanSettings)
+
+
+def test_commands_states_and_shots(backend: tuple[str, BackendProcess]) -> None:
+    endpoint, _ = backend
+    states: list[zenoh.Sample] = []
+    shots: list[zenoh.Sample] = []
+    got = threading.Event()
+
+    def on_shot(sample: zenoh.Sample) -> None:
+        shots.append(sample)
+        got.set()
+
+    with open_session(connect=[endpoint]) as session:
+        sub_state = session.declare_subscriber(keys.state_wildcard("sim"), states.append)
+        sub_shot = session.declare_subscriber(keys.shots_key("sim"), on_shot)
+        rig = RigClient(session, "sim")
+        rig.wait_ready(timeout_s=10)
+        ack = rig.command(
+            "raman", RamanSettings(detuning_hz=-16.9e6 + 1.2e-4, k_sign=1, T_s=0.22), RamanSettings
+        )
+        assert ack.detuning_hz == pytest.approx(-16.9e6, abs=1e-9)  # 1 mHz DDS step
+        rig.command("source_mass", SourceMassSettings(position="close"), SourceMassSettings)
+        rig.command("coils", COILS, CoilSettings)
+        base = 1_000_000 + time.monotonic_ns() % 1_000_000
+        pending = [
+            rig.request("shot", ShotTrigger(shot_id=base + i, k_sign=(1, -1)[i % 2]), ShotResult)
+            for i in range(50)
+        ]
+        results = [p.result() for p in pending]
+        assert [r.shot_id for r in results] == [base + i for i in range(50)]
+        assert {r.mass_position for r in results} == {"close"}
+        assert [r.k_sign for r in results[:4]] == [1, -1, 1, -1]
+        assert all(0.0 < r.p_upper < 1.0 and 0.0 < r.p_lower < 1.0 for r in results)
+        assert results[1].timestamp_s - results[0].timestamp_s == pytest.approx(1.5)
+        with pytest.raises(RequestError, match=r"state.*not above"):
+            rig.command("shot", ShotTrigger(shot_id=base), ShotResult)
+        assert got.wait(5)
+        deadline = time.monotonic() + 5
+        while len(states) < 3 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert {str(s.key_expr).split("/")[2] for s in states} >= {"raman", "source_mass", "coils"}
+        del sub_state, sub_shot
+
+
+def test_liveliness_token_follows_the_process() -> None:
+    endpoint = free_tcp_endpoint()
+    seen: list[zenoh.SampleKind] = []
+    with open_session(listen=[endpoint]) as session:
+        sub = session.liveliness().declare_subscriber(
+            keys.node_wildcard("live"), lambda s: seen.append(s.kind)
+        )
+        backend = BackendProcess(
+            [
+                "--rig",
+                "live",
+                "--connect",
+                endpoint,
+                "--sim-set",
+                "table.n_atoms=20",
+                "--sim-set",
+                "table.n_atoms_magnetic=5",
+            ]
+        )
+        with backend:
+            deadline = time.monotonic() + 10
+            while zenoh.SampleKind.PUT not in seen and time.monotonic() < deadline:
+                time.sleep(0.01)
+            assert zenoh.SampleKind.PUT in seen
+        assert backend.proc is None
+        deadline = time.monotonic() + 5
+        while zenoh.SampleKind.DELETE not in seen and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert zenoh.SampleKind.DELETE in seen
+        del sub

@@ -1,0 +1,69 @@
+"""The sequencer against a second, minimal implementation of the protocol (fake_rig.py):
+it completes a campaign and never loads the simulator."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+from gctl.logfile import read_log
+from gctl.protocol.transport import free_tcp_endpoint
+
+HERE = Path(__file__).parent
+PLAN = """
+name = "fake"
+[scan]
+shots_per_point = 40
+[measurement]
+shots_per_block = 40
+total_shots = 320
+"""
+SEQUENCER = textwrap.dedent(
+    """
+    import sys
+    from gctl.cli import main
+    status = main(sys.argv[1:])
+    print("SIM_BACKEND_LOADED", "sim_backend" in sys.modules, flush=True)
+    sys.exit(status)
+    """
+)
+
+
+def test_campaign_against_fake_rig(tmp_path: Path) -> None:
+    endpoint = free_tcp_endpoint()
+    plan = tmp_path / "plan.toml"
+    plan.write_text(PLAN)
+    log_path = tmp_path / "fake.mcap"
+    rig = subprocess.Popen(
+        [sys.executable, str(HERE / "fake_rig.py"), endpoint], stdout=subprocess.PIPE, text=True
+    )
+    try:
+        assert rig.stdout is not None and rig.stdout.readline().strip() == "ready"
+        argv = ["campaign", "run", str(plan), "--connect", endpoint, "--out", str(log_path)]
+        done = subprocess.run(
+            [sys.executable, "-c", SEQUENCER, *argv, "--json", "--no-progress"],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        rig.terminate()
+        rig.wait(timeout=10)
+    assert done.returncode == 0, done.stderr
+    out, flag = done.stdout.rsplit("SIM_BACKEND_LOADED", 1)
+    assert flag.strip() == "False"
+    result = json.loads(out)
+    assert result["status"] == "completed"
+    assert [s["position"] for s in result["scans"]] == ["close", "far"]
+    # The fake's ellipse phase is pi/2 at its centre detunings, so the scan finds them
+    # (offset by the model's Phi_B - pi/2, a few mrad, over the slope).
+    for scan in result["scans"]:
+        centre = {"close": -16.9e6, "far": 53.3e6}[scan["position"]]
+        assert abs(scan["delta_nu0_hz"] - centre) < 0.5e6
+    log = read_log(log_path)
+    assert log.n_shots == 10 * 40 + 320
+    assert log.run_stop is not None and log.run_stop.status == "completed"
+    assert log.run_start is not None and log.run_start.seeds["backend"] is None
