@@ -75,7 +75,8 @@ class CampaignLog:
         if start is not None:
             lines.append(f"campaign {start.campaign!r} on rig {start.rig!r}, seeds {start.seeds}")
         if self.run_stop is not None:
-            lines.append(f"stopped: {self.run_stop.status} ({self.run_stop.message})")
+            why = f" ({self.run_stop.message})" if self.run_stop.message else ""
+            lines.append(f"stopped: {self.run_stop.status}{why}, {self.run_stop.n_shots} shots")
         if self.truncated:
             lines.append(
                 f"TRUNCATED (writer did not finish): recovered {self.n_shots} shots "

@@ -11,8 +11,8 @@ from gctl.protocol.apparatus import coil_settings
 from gctl.protocol.messages import RamanSettings, SourceMassSettings
 from gctl.sequencer.plan import LETTERS, CampaignPlan, Position
 
-# Measured on simulator logs (benchmarks/bench_campaign.py): zstd-compressed ShotResult JSON.
-LOG_BYTES_PER_SHOT = 260
+# Measured on simulator logs (benchmarks/bench_campaign.py: 83 B/shot, zstd), rounded up.
+LOG_BYTES_PER_SHOT = 100
 
 
 @dataclass(frozen=True)

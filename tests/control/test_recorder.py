@@ -159,3 +159,8 @@ def test_killed_writer_is_recovered(tmp_path: Path) -> None:
     assert log.n_shots >= 2000
     assert log.shots["shot_id"].tolist() == list(range(log.n_shots))
     assert any("TRUNCATED" in line for line in log.summary_lines())
+    info = subprocess.run(
+        [sys.executable, "-m", "gctl", "log", "info", str(path)], capture_output=True, text=True
+    )
+    assert info.returncode == 0
+    assert f"recovered {log.n_shots} shots" in info.stdout

@@ -1,0 +1,49 @@
+"""``gctl log info``: what a campaign log holds (also from a killed writer)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gctl.cli.common import UserError, add_json_option, print_json
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("log", help="inspect campaign logs (MCAP)")
+    sub = parser.add_subparsers(dest="log_command", metavar="ACTION", required=True)
+    info = sub.add_parser("info", help="summary of a log: run records, shots, blocks, events")
+    info.add_argument("path", metavar="LOG.mcap")
+    add_json_option(info)
+    info.set_defaults(func=run_info)
+
+
+def run_info(args: argparse.Namespace) -> int:
+    from gctl.logfile import read_log
+
+    path = Path(args.path)
+    if not path.is_file():
+        raise UserError(f"no such log file: {path}")
+    try:
+        log = read_log(path)
+    except (OSError, ValueError) as exc:
+        raise UserError(f"{path}: {exc}") from None
+    if args.json:
+        print_json(
+            {
+                "path": str(path),
+                "n_shots": log.n_shots,
+                "n_blocks": len(log.blocks),
+                "truncated": log.truncated,
+                "truncation": log.truncation_message,
+                "run_start": log.run_start.model_dump(mode="json", exclude={"plan_toml"})
+                if log.run_start
+                else None,
+                "run_stop": log.run_stop.model_dump(mode="json") if log.run_stop else None,
+                "scans": [s.model_dump(mode="json") for s in log.scans],
+                "events": [e.model_dump(mode="json") for e in log.events],
+                "errors": [e.model_dump(mode="json") for e in log.errors],
+            }
+        )
+    else:
+        print("\n".join(log.summary_lines()))
+    return 0
