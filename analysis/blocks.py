@@ -1,0 +1,191 @@
+"""Campaign reduction, step 1: an ellipse fit per block, the Delta nu_0 scans, and close-minus-far
+differences from drift-rejecting units of blocks.
+
+Reads only the columns of a campaign log (gctl.logfile.CampaignLog), never the simulator.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from analysis.ellipse import EllipseFit, Method, fit_ellipse
+from gctl import records
+from gctl.logfile import CampaignLog
+
+Array = NDArray[np.float64]
+MIN_SHOTS = 12  # below this an ellipse fit is not attempted
+EDGE_RAD = 0.15  # a phase this close to 0 or pi is biased: the block is flagged
+
+
+@dataclass(frozen=True)
+class BlockPhase:
+    """The ellipse fit of one block (one k_eff direction of it)."""
+
+    index: int
+    kind: str
+    position: str
+    detuning_hz: float
+    k_sign: int
+    t_mid_s: float
+    n_shots: int
+    fit: EllipseFit | None
+    flag: str  # "" when usable
+
+    @property
+    def ok(self) -> bool:
+        return not self.flag
+
+
+@dataclass(frozen=True)
+class ScanResult:
+    """Delta nu_0 at one position: zero of (ellipse phase - Phi_B) by a weighted linear fit."""
+
+    position: str
+    k_sign: int
+    detunings_hz: list[float]
+    phases_rad: list[float]
+    phase_std_rad: list[float]
+    phi_b_rad: float
+    slope_rad_per_hz: float
+    delta_nu0_hz: float
+    delta_nu0_std_hz: float
+
+
+@dataclass(frozen=True)
+class Differences:
+    """Far-minus-close phase per drift-rejecting unit (e.g. one FCCF), one k_eff direction."""
+
+    k_sign: int
+    t_s: Array
+    d_rad: Array  # mean(F phases) - mean(C phases) of the unit, compensation removed
+    unit_blocks: int
+    detuning_close_hz: float
+    detuning_far_hz: float
+
+    @property
+    def mean_rad(self) -> float:
+        return float(self.d_rad.mean())
+
+    @property
+    def std_err_rad(self) -> float:
+        """Standard error from the scatter of independent units (each block used once)."""
+        n = self.d_rad.size
+        return float(self.d_rad.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+
+
+def fit_blocks(log: CampaignLog, method: Method = "direct") -> list[BlockPhase]:
+    """Fit each block (and each k_eff direction within a k-reversal block)."""
+    s = log.shots
+    out = []
+    for block in log.blocks:
+        in_block = s["block"] == block.index
+        for k in (1, -1):
+            sel = in_block & (s["k_sign"] == k)
+            n = int(sel.sum())
+            if n == 0:
+                continue
+            t_mid = float(np.median(s["timestamp_s"][sel]))
+            if n < MIN_SHOTS:
+                out.append(_block(block, k, t_mid, n, None, f"only {n} shots (< {MIN_SHOTS})"))
+                continue
+            fit = fit_ellipse(s["p_lower"][sel], s["p_upper"][sel], method=method, phase_sign=1)
+            flag = ""
+            if not fit.success:
+                flag = f"fit failed: {fit.message}"
+            elif min(fit.phi_rad, np.pi - fit.phi_rad) < EDGE_RAD:
+                flag = f"phase {fit.phi_rad:.3f} rad within {EDGE_RAD} rad of 0 or pi (biased)"
+            out.append(_block(block, k, t_mid, n, fit, flag))
+    return out
+
+
+def _block(
+    b: records.Block, k: int, t: float, n: int, fit: EllipseFit | None, flag: str
+) -> BlockPhase:
+    return BlockPhase(b.index, b.kind, b.position, b.detuning_hz, k, t, n, fit, flag)
+
+
+def reduce_scan(
+    phases: list[BlockPhase], position: str, k_sign: int, phi_b_rad: float
+) -> ScanResult | None:
+    """Weighted straight line through the scan points; Delta nu_0 where it equals Phi_B."""
+    pts = [
+        b
+        for b in phases
+        if b.kind == "scan"
+        and b.ok
+        and b.position == position
+        and b.k_sign == k_sign
+        and b.fit is not None
+    ]
+    if len({b.detuning_hz for b in pts}) < 2:
+        return None
+    nu = np.array([b.detuning_hz for b in pts])
+    phi = np.array([b.fit.phi_rad for b in pts])  # type: ignore[union-attr]
+    sd = np.array([b.fit.phi_std_rad for b in pts])  # type: ignore[union-attr]
+    w = 1.0 / np.maximum(sd, 1e-12) ** 2
+    nu_c = np.average(nu, weights=w)
+    x = nu - nu_c
+    slope = float(np.sum(w * x * phi) / np.sum(w * x * x))
+    intercept = float(np.average(phi, weights=w))
+    # scale the covariance by the reduced chi^2 when the points scatter more than their errors
+    resid = phi - intercept - slope * x
+    dof = max(len(pts) - 2, 1)
+    scale = max(1.0, float(np.sum(w * resid**2)) / dof)
+    var_i, var_s = scale / np.sum(w), scale / np.sum(w * x * x)
+    root = nu_c + (phi_b_rad - intercept) / slope
+    root_std = float(np.sqrt(var_i + (root - nu_c) ** 2 * var_s) / abs(slope))
+    return ScanResult(
+        position,
+        k_sign,
+        nu.tolist(),
+        phi.tolist(),
+        sd.tolist(),
+        phi_b_rad,
+        slope,
+        float(root),
+        root_std,
+    )
+
+
+def unit_differences(
+    phases: list[BlockPhase], pattern: str, k_sign: int, compensation_rad: dict[float, float]
+) -> Differences | None:
+    """Group the measurement blocks of one k_eff direction into consecutive units of
+    ``len(pattern)`` blocks (FCCF: symmetric in time, so a linear drift cancels) and take
+    mean(F) - mean(C) in each, after removing the model compensation phase of each block's
+    detuning (``compensation_rad[detuning_hz]``). Units with a flagged block are dropped."""
+    meas = sorted(
+        (b for b in phases if b.kind == "measure" and b.k_sign == k_sign),
+        key=lambda b: (b.index, b.t_mid_s),
+    )
+    size = len(pattern)
+    t, d = [], []
+    nu_c = nu_f = float("nan")
+    for start in range(0, len(meas) - size + 1, size):
+        unit = meas[start : start + size]
+        if not all(b.ok and b.fit is not None for b in unit):
+            continue
+        far = [b for b in unit if b.position == "far"]
+        close = [b for b in unit if b.position == "close"]
+        if not far or not close:
+            continue
+
+        def corrected(bs: list[BlockPhase]) -> float:
+            return float(
+                np.mean(
+                    [
+                        b.fit.phi_rad - compensation_rad[b.detuning_hz]  # type: ignore[union-attr]
+                        for b in bs
+                    ]
+                )
+            )
+
+        d.append(corrected(far) - corrected(close))
+        t.append(float(np.mean([b.t_mid_s for b in unit])))
+        nu_c, nu_f = close[0].detuning_hz, far[0].detuning_hz
+    if not d:
+        return None
+    return Differences(k_sign, np.array(t), np.array(d), size, nu_c, nu_f)

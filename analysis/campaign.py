@@ -1,0 +1,172 @@
+"""Offline (and end-of-run) analysis of a campaign log: blocks, Delta nu_0, close-minus-far, G.
+
+``analyze_log(path)`` reads only the log: the shots, the block records and the apparatus config
+the sequencer logged in its run-start record. It works the same on a log written against the
+simulator and against real drivers.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import allantools
+import numpy as np
+
+from analysis.blocks import (
+    BlockPhase,
+    Differences,
+    ScanResult,
+    fit_blocks,
+    reduce_scan,
+    unit_differences,
+)
+from analysis.ellipse import Method
+from analysis.gvalue import (
+    CODATA_2022_G,
+    AnalysisSettings,
+    CampaignModel,
+    GResult,
+    extract_g,
+)
+from gctl.config.loader import ConfigError, validate
+from gctl.config.schema import ApparatusConfig, Coils
+from gctl.logfile import CampaignLog, read_log
+
+
+class AnalysisError(ValueError):
+    """The log cannot give a result; the message says why."""
+
+
+@dataclass(frozen=True)
+class CampaignResult:
+    log: CampaignLog
+    method: str
+    blocks: list[BlockPhase]
+    scans: list[ScanResult]
+    differences: list[Differences]
+    allan: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
+    g: GResult | None = None
+    problems: list[str] = field(default_factory=list)
+
+    @property
+    def flagged(self) -> list[BlockPhase]:
+        return [b for b in self.blocks if not b.ok]
+
+    def summary_lines(self) -> list[str]:
+        lines = list(self.log.summary_lines())
+        n_ok = sum(b.ok for b in self.blocks)
+        lines.append(f"blocks fitted ({self.method}): {n_ok} usable, {len(self.flagged)} flagged")
+        lines += [
+            f"  flagged block {b.index} ({b.position}, k {b.k_sign:+d}): {b.flag}"
+            for b in self.flagged[:10]
+        ]
+        for s in self.scans:
+            lines.append(
+                f"Delta nu_0 {s.position:5s} (k {s.k_sign:+d}) = {s.delta_nu0_hz / 1e6:+.5f} "
+                f"+- {s.delta_nu0_std_hz / 1e6:.5f} MHz (scan of {len(s.detunings_hz)} points)"
+            )
+        by_pos = {s.position: s for s in self.scans if s.k_sign == 1}
+        if {"close", "far"} <= by_pos.keys():
+            fc = by_pos["far"].delta_nu0_hz - by_pos["close"].delta_nu0_hz
+            lines.append(f"Delta nu_0 FC = {fc / 1e6:+.5f} MHz")
+        for d in self.differences:
+            lines.append(
+                f"Phi_r^FC (k {d.k_sign:+d}) = {d.mean_rad:+.7f} +- {d.std_err_rad:.7f} rad "
+                f"from {d.d_rad.size} units of {d.unit_blocks} blocks"
+            )
+        lines += [f"problem: {p}" for p in self.problems]
+        if self.g is not None:
+            g = self.g
+            lines.append(g.formatted())
+            lines.append(
+                f"  relative uncertainty {g.total_rel * 1e6:.1f} ppm "
+                f"(statistical {g.stat_rel * 1e6:.1f}, systematic {g.sys_rel * 1e6:.1f}); "
+                f"{g.codata_diff_ppm:+.1f} ppm from CODATA 2022 ({CODATA_2022_G:.5e})"
+            )
+        return lines
+
+
+def apparatus_from_log(log: CampaignLog) -> ApparatusConfig:
+    if log.run_start is None:
+        raise AnalysisError(f"{log.path}: no run-start record (not a gctl campaign log?)")
+    try:
+        return validate(ApparatusConfig, log.run_start.apparatus, "logged apparatus config")
+    except ConfigError as exc:
+        raise AnalysisError(str(exc)) from None
+
+
+def logged_coils(cfg: ApparatusConfig, log: CampaignLog, block: int) -> Coils:
+    """The coil settings the instrument reported for the first shot of ``block``."""
+    s = log.shots
+    i = int(np.flatnonzero(s["block"] == block)[0])
+    return cfg.coils.model_copy(
+        update={
+            "bias": cfg.coils.bias.model_copy(update={"current_a": float(s["bias_current_a"][i])}),
+            "short": cfg.coils.short.model_copy(
+                update={"current_a": float(s["short_current_a"][i])}
+            ),
+            "pulse_start_after_pi_s": float(s["pulse_start_after_pi_s"][i]),
+            "pulse_duration_s": float(s["pulse_duration_s"][i]),
+            "pulse_enabled": bool(s["pulse_enabled"][i]),
+        }
+    )
+
+
+def _allan(d: Differences) -> tuple[np.ndarray, np.ndarray]:
+    if d.d_rad.size < 4:
+        return np.array([]), np.array([])
+    rate = 1.0 / max(float(np.median(np.diff(d.t_s))), 1e-9)
+    taus, adev, _, _ = allantools.oadev(d.d_rad, rate=rate, data_type="freq", taus="octave")
+    return np.asarray(taus), np.asarray(adev)
+
+
+def analyze(
+    log: CampaignLog, method: Method = "direct", settings: AnalysisSettings | None = None
+) -> CampaignResult:
+    """Reduce a campaign log to Delta nu_0, Phi_r^FC and G."""
+    if log.n_shots == 0:
+        raise AnalysisError(f"{log.path}: the log holds no shots")
+    cfg = apparatus_from_log(log)
+    model = CampaignModel(cfg, settings or AnalysisSettings())
+    blocks = fit_blocks(log, method)
+    scans = []
+    for key in sorted({(b.position, b.k_sign) for b in blocks if b.kind == "scan"}):
+        position, k = key
+        first = next(b for b in blocks if b.kind == "scan" and (b.position, b.k_sign) == key)
+        m = model.model(k)
+        coils = logged_coils(cfg, log, first.index)
+        phi_b = float(
+            m.magnetic_phase_rad(m.nominal_atoms("upper"), coils)[0]
+            - m.magnetic_phase_rad(m.nominal_atoms("lower"), coils)[0]
+        )
+        scan = reduce_scan(blocks, position, k, phi_b)
+        if scan is not None:
+            scans.append(scan)
+    pattern = str(log.run_start.plan.get("measurement", {}).get("pattern", "FCCF"))  # type: ignore[union-attr]
+    problems = []
+    diffs = []
+    for k in sorted({b.k_sign for b in blocks if b.kind == "measure"}, reverse=True):
+        comp = {b.detuning_hz: model.compensation_rad(k, b.detuning_hz) for b in blocks}
+        d = unit_differences(blocks, pattern, k, comp)
+        if d is None or d.d_rad.size < 2:
+            problems.append(f"k {k:+d}: fewer than 2 complete {pattern} units: no Phi_r^FC")
+            continue
+        diffs.append(d)
+    g = None
+    if diffs:
+        g = extract_g(
+            model,
+            {
+                d.k_sign: (d.mean_rad, d.std_err_rad, d.detuning_close_hz, d.detuning_far_hz)
+                for d in diffs
+            },
+        )
+    allan = {d.k_sign: _allan(d) for d in diffs}
+    return CampaignResult(log, method, blocks, scans, diffs, allan, g, problems)
+
+
+def analyze_log(
+    path: Path | str, method: Method = "direct", settings: AnalysisSettings | None = None
+) -> CampaignResult:
+    return analyze(read_log(path), method, settings)

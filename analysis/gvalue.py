@@ -1,0 +1,230 @@
+"""Campaign reduction, step 2: G from the measured far-minus-close phase and the model.
+
+With the compensation phase of each block's detuning removed, the far-minus-close difference of
+the ellipse phases is (the Earth's field and Phi_B are common and cancel)
+
+    D = <phi_src,F> - <phi_src,C> = -(G / G0) S0,    S0 = <phi_src,C> - <phi_src,F>
+
+where <.> is the cloud average (upper minus lower) computed by the model at the logged apparatus
+config with G0 = constants.G_m3_kg_s2. So G = -G0 D / S0, with the statistical uncertainty of D
+and a systematic budget: for each cloud parameter p with a stated uncertainty sigma_p,
+dG/G = dM/dp sigma_p / S0, where M is the model's full far-minus-close phase at the campaign's
+detunings (source plus compensation, both depend on the clouds).
+
+Model cloud averages use antithetic pairs of Gaussian atoms (xi, -xi): every term linear in the
+atom coordinates cancels exactly, which removes most of the Monte Carlo noise, and the same
+standard normals for every parameter value (common random numbers).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydantic import Field
+
+from analysis.model.apparatus import ApparatusModel, Cloud, Position
+from gctl.config.schema import ApparatusConfig, Clouds, Strict
+
+CODATA_2022_G = 6.67430e-11
+CODATA_2022_G_REL_STD = 2.2e-5
+
+
+class ParameterUncertainties(Strict):
+    """Stated standard uncertainties of the cloud parameters (both clouds unless named)."""
+
+    x_m: float = Field(0.5e-3, ge=0, description="horizontal barycentre, both clouds")
+    y_m: float = Field(0.5e-3, ge=0)
+    z_upper_m: float = Field(0.1e-3, ge=0, description="upper-cloud start height")
+    z_lower_m: float = Field(0.1e-3, ge=0, description="lower-cloud start height")
+    vx_m_s: float = Field(0.5e-3, ge=0)
+    vy_m_s: float = Field(0.5e-3, ge=0)
+    vz_m_s: float = Field(0.1e-3, ge=0, description="launch velocity, both clouds")
+    sigma_r_m: float = Field(0.2e-3, ge=0)
+    sigma_z_m: float = Field(0.1e-3, ge=0)
+    sigma_vr_m_s: float = Field(3e-3, ge=0, description="paper: 3 mm/s (Prevedelli 2014)")
+    sigma_vz_m_s: float = Field(0.1e-3, ge=0)
+
+
+class AnalysisSettings(Strict):
+    model_atoms: int = Field(20_000, ge=100, le=10_000_000, description="per cloud, antithetic")
+    seed: int = Field(0, ge=0)
+    uncertainties: ParameterUncertainties = ParameterUncertainties()
+
+
+def with_parameter(clouds: Clouds, name: str, delta: float) -> Clouds:
+    """``clouds`` with parameter ``name`` (a ParameterUncertainties field) shifted by delta."""
+    if name.startswith("sigma_"):
+        return clouds.model_copy(update={name: getattr(clouds, name) + delta})
+    if name in ("z_upper_m", "z_lower_m"):
+        which = "upper" if name == "z_upper_m" else "lower"
+        off = getattr(clouds, which)
+        return clouds.model_copy(update={which: off.model_copy(update={"z_m": off.z_m + delta})})
+    up, lo = clouds.upper, clouds.lower
+    return clouds.model_copy(
+        update={
+            "upper": up.model_copy(update={name: getattr(up, name) + delta}),
+            "lower": lo.model_copy(update={name: getattr(lo, name) + delta}),
+        }
+    )
+
+
+def _step(name: str) -> float:
+    """Finite-difference step: small against the scale of the phase's curvature, large against
+    round-off (phases ~1 rad, resolved to ~1e-13)."""
+    return 1e-5 if name.endswith("_m") else 1e-4
+
+
+class CampaignModel:
+    """Cloud-averaged model phases for one apparatus config, per k_eff direction."""
+
+    def __init__(self, cfg: ApparatusConfig, settings: AnalysisSettings) -> None:
+        self.cfg = cfg
+        self.settings = settings
+        self._models: dict[int, ApparatusModel] = {}
+        rng = np.random.default_rng(settings.seed)
+        half = {c: rng.standard_normal((6, settings.model_atoms // 2)) for c in ("upper", "lower")}
+        self._normals = {c: np.concatenate([xi, -xi], axis=1) for c, xi in half.items()}
+
+    def model(self, k_sign: int) -> ApparatusModel:
+        if k_sign not in self._models:
+            i = self.cfg.interferometer.model_copy(update={"k_sign": k_sign})
+            self._models[k_sign] = ApparatusModel(self.cfg.model_copy(update={"interferometer": i}))
+        return self._models[k_sign]
+
+    def _mean(
+        self,
+        k: int,
+        cloud: Cloud,
+        position: Position,
+        detuning_hz: float | None,
+        clouds: Clouds | None,
+    ) -> float:
+        m = self.model(k)
+        atoms = m.atoms_from_normals(cloud, self._normals[cloud], clouds)
+        phi = m.source_phase_rad(atoms, position)
+        if detuning_hz is not None:
+            phi = phi + m.compensation_phase_rad(atoms, detuning_hz)
+        return float(phi.mean())
+
+    def source_rad(self, k: int, position: Position, clouds: Clouds | None = None) -> float:
+        """<phi_src> upper minus lower at ``position``."""
+        return self._mean(k, "upper", position, None, clouds) - self._mean(
+            k, "lower", position, None, clouds
+        )
+
+    def far_minus_close_rad(
+        self, k: int, nu_close_hz: float, nu_far_hz: float, clouds: Clouds | None = None
+    ) -> float:
+        """M: the full model far-minus-close phase (source + compensation)."""
+
+        def total(position: Position, nu: float) -> float:
+            return self._mean(k, "upper", position, nu, clouds) - self._mean(
+                k, "lower", position, nu, clouds
+            )
+
+        return total("far", nu_far_hz) - total("close", nu_close_hz)
+
+    def compensation_rad(self, k: int, detuning_hz: float) -> float:
+        """Cloud-mean compensation phase of the gradiometer (exactly linear in the atoms)."""
+        return self.model(k).compensation_per_hz_rad() * detuning_hz
+
+    def parameter_slopes(self, k: int, nu_close_hz: float, nu_far_hz: float) -> dict[str, float]:
+        """dM/dp (rad per unit of p) for every ParameterUncertainties field, central differences
+        with common random numbers."""
+        base = self.cfg.clouds
+        out = {}
+        for name in ParameterUncertainties.model_fields:
+            h = _step(name)
+            plus, minus = (
+                self.far_minus_close_rad(k, nu_close_hz, nu_far_hz, with_parameter(base, name, s))
+                for s in (h, -h)
+            )
+            out[name] = (plus - minus) / (2 * h)
+        return out
+
+
+@dataclass(frozen=True)
+class BudgetLine:
+    parameter: str
+    uncertainty: float  # in the parameter's SI unit
+    g_rel_per_unit: float  # d(G/G)/dp = (dM/dp) / S0
+    g_rel: float  # |dG/G| for the stated uncertainty
+
+
+@dataclass(frozen=True)
+class GResult:
+    G_m3_kg_s2: float
+    stat_rel: float
+    sys_rel: float
+    G0_m3_kg_s2: float
+    d_rad: float
+    d_std_rad: float
+    s0_rad: float
+    per_k: dict[int, float] = field(default_factory=dict)
+    budget: list[BudgetLine] = field(default_factory=list)
+
+    @property
+    def total_rel(self) -> float:
+        return math.hypot(self.stat_rel, self.sys_rel)
+
+    @property
+    def G_std_m3_kg_s2(self) -> float:
+        return self.G_m3_kg_s2 * self.total_rel
+
+    @property
+    def codata_diff_ppm(self) -> float:
+        return (self.G_m3_kg_s2 / CODATA_2022_G - 1.0) * 1e6
+
+    def formatted(self) -> str:
+        return format_g(self.G_m3_kg_s2, self.G_std_m3_kg_s2)
+
+
+def format_g(value: float, std: float) -> str:
+    """'G = 6.67430(15) x 1e-11 m^3 kg^-1 s^-2': two significant digits in the uncertainty."""
+    v, s = value / 1e-11, std / 1e-11
+    if not (math.isfinite(s) and s > 0):
+        return f"G = {v:.6f} x 1e-11 m^3 kg^-1 s^-2"
+    decimals = max(0, 1 - math.floor(math.log10(s)))
+    digits = round(s * 10**decimals)
+    return f"G = {v:.{decimals}f}({digits}) x 1e-11 m^3 kg^-1 s^-2"
+
+
+def extract_g(
+    model: CampaignModel, d_by_k: dict[int, tuple[float, float, float, float]]
+) -> GResult:
+    """G from the measured far-minus-close differences ``{k: (D, sigma_D, nu_C, nu_F)}``,
+    combined over k_eff directions by inverse variance."""
+    g0 = model.cfg.constants.G_m3_kg_s2
+    unc = model.settings.uncertainties
+    per_k, weights, slopes, s0s, ds, dstd = {}, {}, {}, [], [], []
+    for k, (d, sd, nu_c, nu_f) in d_by_k.items():
+        s0 = model.source_rad(k, "close") - model.source_rad(k, "far")
+        per_k[k] = -g0 * d / s0
+        weights[k] = 1.0 / (g0 * sd / abs(s0)) ** 2
+        # G = -G0 D / S0 and D moves with M: d(G/G)/dp = -(dM/dp) / S0
+        slopes[k] = {n: -v / s0 for n, v in model.parameter_slopes(k, nu_c, nu_f).items()}
+        s0s.append(s0), ds.append(d), dstd.append(sd)
+    wsum = sum(weights.values())
+    g = sum(per_k[k] * weights[k] for k in per_k) / wsum
+    stat_rel = (1.0 / math.sqrt(wsum)) / abs(g)
+    # systematic: the same cloud parameters act on every k direction; G is the weighted mean,
+    # so its sensitivity is the weighted mean of the per-k sensitivities (relative, per unit)
+    lines = []
+    for n in ParameterUncertainties.model_fields:
+        rel_per_unit = sum(slopes[k][n] * weights[k] for k in slopes) / wsum
+        sigma = getattr(unc, n)
+        lines.append(BudgetLine(n, sigma, rel_per_unit, abs(rel_per_unit * sigma)))
+    sys_rel = math.sqrt(sum(line.g_rel**2 for line in lines))
+    return GResult(
+        g,
+        stat_rel,
+        sys_rel,
+        g0,
+        float(np.mean(ds)),
+        float(np.mean(dstd)),
+        float(np.mean(s0s)),
+        per_k,
+        lines,
+    )

@@ -1,0 +1,118 @@
+"""PNG figures of a campaign analysis: ellipses, phase per block vs time, Allan deviation,
+and the systematic budget. Matplotlib with the Agg backend (no display needed)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+from analysis.campaign import CampaignResult
+
+COLORS = {"close": "tab:red", "far": "tab:blue"}
+
+
+def plot_ellipses(result: CampaignResult, path: Path, n_blocks: int = 4) -> Path:
+    """The first measurement blocks of each position with their fitted ellipses."""
+    s = result.log.shots
+    chosen = []
+    for pos in ("close", "far"):
+        chosen += [
+            b
+            for b in result.blocks
+            if b.kind == "measure" and b.position == pos and b.fit is not None
+        ][: n_blocks // 2]
+    fig, axes = plt.subplots(
+        1, max(len(chosen), 1), figsize=(3.2 * max(len(chosen), 1), 3.4), squeeze=False
+    )
+    t = np.linspace(0, 2 * np.pi, 400)
+    for ax, b in zip(axes[0], chosen, strict=False):
+        sel = (s["block"] == b.index) & (s["k_sign"] == b.k_sign)
+        ax.plot(s["p_lower"][sel], s["p_upper"][sel], ".", ms=3, color=COLORS[b.position])
+        f = b.fit
+        ax.plot(
+            f.center_x + f.amplitude_x * np.cos(t),
+            f.center_y + f.amplitude_y * np.cos(t + f.phi_rad),
+            "k-",
+            lw=1,
+        )
+        ax.set_title(f"block {b.index} {b.position}\nPhi = {f.phi_rad:.4f} rad", fontsize=9)
+        ax.set_xlabel("P lower")
+        ax.set_ylabel("P upper")
+        ax.set_aspect("equal", adjustable="datalim")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_phases(result: CampaignResult, path: Path) -> Path:
+    """Ellipse phase of every block vs time, close and far, scan blocks hollow."""
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    t0 = min((b.t_mid_s for b in result.blocks), default=0.0)
+    for pos in ("close", "far"):
+        for kind, marker in (("measure", "o"), ("scan", "s")):
+            bs = [b for b in result.blocks if b.position == pos and b.kind == kind and b.ok]
+            if not bs:
+                continue
+            ax.errorbar(
+                [b.t_mid_s - t0 for b in bs],
+                [b.fit.phi_rad for b in bs],  # type: ignore[union-attr]
+                yerr=[b.fit.phi_std_rad for b in bs],
+                fmt=marker,
+                ms=3,  # type: ignore[union-attr]
+                color=COLORS[pos],
+                mfc="none" if kind == "scan" else COLORS[pos],
+                label=f"{pos} {kind}",
+            )
+    ax.set_xlabel("time since first block (s)")
+    ax.set_ylabel("ellipse phase (rad)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_allan(result: CampaignResult, path: Path) -> Path:
+    """Overlapping Allan deviation of the far-minus-close unit differences."""
+    fig, ax = plt.subplots(figsize=(5, 3.6))
+    for k, (taus, adev) in result.allan.items():
+        if taus.size:
+            ax.loglog(taus, adev, "o-", label=f"k {k:+d}")
+            ax.loglog(taus, adev[0] * np.sqrt(taus[0] / taus), "k:", lw=0.8)
+    ax.set_xlabel("tau (s)")
+    ax.set_ylabel("Allan deviation of Phi_r^FC (rad)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def plot_budget(result: CampaignResult, path: Path) -> Path:
+    """Systematic budget: |dG/G| for each stated parameter uncertainty (ppm)."""
+    fig, ax = plt.subplots(figsize=(6, 3.6))
+    if result.g is not None:
+        lines = result.g.budget
+        ax.barh([b.parameter for b in lines], [b.g_rel * 1e6 for b in lines], color="tab:gray")
+        ax.set_xscale("log")
+    ax.set_xlabel("|dG/G| (ppm)")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
+
+
+def write_plots(result: CampaignResult, out_dir: Path) -> list[Path]:
+    out_dir.mkdir(parents=True, exist_ok=True)
+    return [
+        plot_ellipses(result, out_dir / "ellipses.png"),
+        plot_phases(result, out_dir / "phase_vs_time.png"),
+        plot_allan(result, out_dir / "allan.png"),
+        plot_budget(result, out_dir / "budget.png"),
+    ]

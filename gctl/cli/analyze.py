@@ -1,0 +1,134 @@
+"""`gctl analyze LOG.mcap`: reduce a campaign log to Delta nu_0, Phi_r^FC and G."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from gctl.cli.common import UserError, add_json_option, print_json
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("analyze", help="analyze a campaign log and print G", description=__doc__)
+    p.add_argument("log", metavar="LOG.mcap", help="campaign log written by gctl campaign run")
+    p.add_argument(
+        "--method",
+        choices=["direct", "geometric", "bayesian"],
+        default="direct",
+        help="ellipse estimator (default: direct)",
+    )
+    p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
+    p.add_argument(
+        "--model-atoms",
+        type=int,
+        default=None,
+        help="atoms per cloud for the model's cloud averages (default 20000)",
+    )
+    add_json_option(p)
+    p.set_defaults(func=cmd_analyze)
+
+
+def result_json(result: Any) -> dict[str, Any]:
+    """Machine-readable result: every key carries its unit."""
+    g = result.g
+    return {
+        "log": str(result.log.path),
+        "n_shots": result.log.n_shots,
+        "truncated": result.log.truncated,
+        "method": result.method,
+        "blocks": [
+            {
+                "index": b.index,
+                "kind": b.kind,
+                "position": b.position,
+                "k_sign": b.k_sign,
+                "detuning_hz": b.detuning_hz,
+                "t_mid_s": b.t_mid_s,
+                "n_shots": b.n_shots,
+                "phi_rad": b.fit.phi_rad if b.fit else None,
+                "phi_std_rad": b.fit.phi_std_rad if b.fit else None,
+                "contrast_upper": 2 * b.fit.amplitude_y if b.fit else None,
+                "contrast_lower": 2 * b.fit.amplitude_x if b.fit else None,
+                "flag": b.flag,
+            }
+            for b in result.blocks
+        ],
+        "scans": [
+            {
+                "position": s.position,
+                "k_sign": s.k_sign,
+                "delta_nu0_hz": s.delta_nu0_hz,
+                "delta_nu0_std_hz": s.delta_nu0_std_hz,
+                "slope_rad_per_hz": s.slope_rad_per_hz,
+                "phi_b_model_rad": s.phi_b_rad,
+            }
+            for s in result.scans
+        ],
+        "phi_r_fc": [
+            {
+                "k_sign": d.k_sign,
+                "phi_rad": d.mean_rad,
+                "phi_std_rad": d.std_err_rad,
+                "n_units": int(d.d_rad.size),
+                "detuning_close_hz": d.detuning_close_hz,
+                "detuning_far_hz": d.detuning_far_hz,
+            }
+            for d in result.differences
+        ],
+        "G": None
+        if g is None
+        else {
+            "G_m3_kg_s2": g.G_m3_kg_s2,
+            "G_std_m3_kg_s2": g.G_std_m3_kg_s2,
+            "relative_std_ppm": g.total_rel * 1e6,
+            "stat_ppm": g.stat_rel * 1e6,
+            "sys_ppm": g.sys_rel * 1e6,
+            "codata_2022_diff_ppm": g.codata_diff_ppm,
+            "model_G0_m3_kg_s2": g.G0_m3_kg_s2,
+            "model_s0_rad": g.s0_rad,
+            "text": g.formatted(),
+            "budget": [
+                {
+                    "parameter": b.parameter,
+                    "uncertainty_si": b.uncertainty,
+                    "g_rel_per_unit": b.g_rel_per_unit,
+                    "g_rel_ppm": b.g_rel * 1e6,
+                }
+                for b in g.budget
+            ],
+        },
+        "problems": result.problems,
+    }
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from analysis.campaign import AnalysisError, analyze
+    from analysis.gvalue import AnalysisSettings
+    from gctl.logfile import read_log
+
+    path = Path(args.log)
+    if not path.is_file():
+        raise UserError(f"{path}: no such file")
+    try:
+        log = read_log(path)
+        settings = AnalysisSettings(
+            **({"model_atoms": args.model_atoms} if args.model_atoms else {})
+        )
+        result = analyze(log, args.method, settings)
+    except (AnalysisError, ValueError) as exc:
+        raise UserError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
+    if args.plots:
+        from analysis.plots import write_plots
+
+        written = write_plots(result, Path(args.plots))
+    if args.json:
+        data = result_json(result)
+        if args.plots:
+            data["plots"] = [str(p) for p in written]
+        print_json(data)
+    else:
+        print("\n".join(result.summary_lines()))
+        if args.plots:
+            print("plots: " + ", ".join(str(p) for p in written))
+    return 0 if result.g is not None else 1
