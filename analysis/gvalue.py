@@ -49,6 +49,9 @@ class ParameterUncertainties(Strict):
 
 class AnalysisSettings(Strict):
     model_atoms: int = Field(20_000, ge=100, le=10_000_000, description="per cloud, antithetic")
+    budget_atoms: int = Field(
+        4_000, ge=100, le=10_000_000, description="per cloud, for the budget's derivatives"
+    )
     seed: int = Field(0, ge=0)
     uncertainties: ParameterUncertainties = ParameterUncertainties()
 
@@ -84,8 +87,13 @@ class CampaignModel:
         self.settings = settings
         self._models: dict[int, ApparatusModel] = {}
         rng = np.random.default_rng(settings.seed)
-        half = {c: rng.standard_normal((6, settings.model_atoms // 2)) for c in ("upper", "lower")}
-        self._normals = {c: np.concatenate([xi, -xi], axis=1) for c, xi in half.items()}
+        n = max(settings.model_atoms, settings.budget_atoms) // 2
+        self._half = {c: rng.standard_normal((6, n)) for c in ("upper", "lower")}
+
+    def _normals(self, cloud: Cloud, n_atoms: int) -> np.ndarray:
+        """Antithetic standard normals (xi, -xi) for ``n_atoms`` atoms."""
+        xi = self._half[cloud][:, : n_atoms // 2]
+        return np.concatenate([xi, -xi], axis=1)
 
     def model(self, k_sign: int) -> ApparatusModel:
         if k_sign not in self._models:
@@ -100,9 +108,11 @@ class CampaignModel:
         position: Position,
         detuning_hz: float | None,
         clouds: Clouds | None,
+        n_atoms: int | None = None,
     ) -> float:
         m = self.model(k)
-        atoms = m.atoms_from_normals(cloud, self._normals[cloud], clouds)
+        normals = self._normals(cloud, n_atoms or self.settings.model_atoms)
+        atoms = m.atoms_from_normals(cloud, normals, clouds)
         phi = m.source_phase_rad(atoms, position)
         if detuning_hz is not None:
             phi = phi + m.compensation_phase_rad(atoms, detuning_hz)
@@ -115,13 +125,18 @@ class CampaignModel:
         )
 
     def far_minus_close_rad(
-        self, k: int, nu_close_hz: float, nu_far_hz: float, clouds: Clouds | None = None
+        self,
+        k: int,
+        nu_close_hz: float,
+        nu_far_hz: float,
+        clouds: Clouds | None = None,
+        n_atoms: int | None = None,
     ) -> float:
         """M: the full model far-minus-close phase (source + compensation)."""
 
         def total(position: Position, nu: float) -> float:
-            return self._mean(k, "upper", position, nu, clouds) - self._mean(
-                k, "lower", position, nu, clouds
+            return self._mean(k, "upper", position, nu, clouds, n_atoms) - self._mean(
+                k, "lower", position, nu, clouds, n_atoms
             )
 
         return total("far", nu_far_hz) - total("close", nu_close_hz)
@@ -134,11 +149,14 @@ class CampaignModel:
         """dM/dp (rad per unit of p) for every ParameterUncertainties field, central differences
         with common random numbers."""
         base = self.cfg.clouds
+        n = self.settings.budget_atoms
         out = {}
         for name in ParameterUncertainties.model_fields:
             h = _step(name)
             plus, minus = (
-                self.far_minus_close_rad(k, nu_close_hz, nu_far_hz, with_parameter(base, name, s))
+                self.far_minus_close_rad(
+                    k, nu_close_hz, nu_far_hz, with_parameter(base, name, s), n
+                )
                 for s in (h, -h)
             )
             out[name] = (plus - minus) / (2 * h)
