@@ -1,0 +1,96 @@
+"""Campaign reduction on synthetic block phases: drift rejection, scan zero, flags, G algebra."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from analysis.blocks import BlockPhase, reduce_scan, unit_differences
+from analysis.ellipse import EllipseFit
+from analysis.gvalue import AnalysisSettings, CampaignModel, extract_g, format_g
+from gctl.config import ApparatusConfig
+
+
+def fit(phi: float, std: float = 1e-3) -> EllipseFit:
+    return EllipseFit(phi, std, 0.5, 0.5, 0.25, 0.25, 0.01, 100, 0.01, "direct", True, "")
+
+
+def block(
+    i: int, kind: str, pos: str, nu: float, t: float, phi: float, k: int = 1, flag: str = ""
+) -> BlockPhase:
+    return BlockPhase(i, kind, pos, nu, k, t, 100, fit(phi), flag)
+
+
+def test_fccf_units_cancel_a_linear_drift() -> None:
+    """Far-minus-close of each FCCF unit is the same whatever the linear drift rate."""
+    pattern = "FCCF"
+    signal = 0.01234
+    blocks = []
+    for drift in (0.0, 3e-5):
+        blocks = []
+        for i in range(40):
+            pos = "far" if pattern[i % 4] == "F" else "close"
+            t = 150.0 * i
+            blocks.append(
+                block(
+                    i, "measure", pos, 0.0, t, 1.5 + drift * t + (signal if pos == "far" else 0.0)
+                )
+            )
+        d = unit_differences(blocks, pattern, 1, {0.0: 0.0})
+        assert d is not None and d.d_rad.size == 10
+        np.testing.assert_allclose(d.d_rad, signal, atol=1e-12)
+    # a flagged block drops its unit only
+    blocks[5] = block(5, "measure", "close", 0.0, 750.0, 1.5, flag="fit failed")
+    d = unit_differences(blocks, pattern, 1, {0.0: 0.0})
+    assert d is not None and d.d_rad.size == 9
+
+
+def test_compensation_of_each_block_is_removed() -> None:
+    blocks = [
+        block(i, "measure", "far" if c == "F" else "close", nu, 10.0 * i, phi)
+        for i, (c, nu, phi) in enumerate(
+            [("F", 5.0, 1.6), ("C", -1.0, 1.5), ("C", -1.0, 1.5), ("F", 5.0, 1.6)] * 2
+        )
+    ]
+    comp = {5.0: 0.05, -1.0: -0.01}
+    d = unit_differences(blocks, "FCCF", 1, comp)
+    assert d is not None
+    np.testing.assert_allclose(d.d_rad, (1.6 - 0.05) - (1.5 + 0.01))
+    assert (d.detuning_close_hz, d.detuning_far_hz) == (-1.0, 5.0)
+
+
+def test_scan_zero_crossing_with_uncertainty() -> None:
+    rng = np.random.default_rng(1)
+    slope, nu0, phi_b = -2e-8, -1.7e7, 1.5708
+    nus = nu0 + np.array([-2e6, -1e6, 0.0, 1e6, 2e6]) + 3e5
+    blocks = [
+        block(i, "scan", "close", nu, 0.0, phi_b + slope * (nu - nu0) + rng.normal(0, 1e-3))
+        for i, nu in enumerate(nus)
+    ]
+    scan = reduce_scan(blocks, "close", 1, phi_b)
+    assert scan is not None
+    assert scan.slope_rad_per_hz == pytest.approx(slope, rel=0.05)
+    # 1 mrad per point, 5 points, slope 2e-8 rad/Hz: sigma(nu0) ~ 1e-3 / sqrt(5) / 2e-8 = 22 kHz
+    assert 5e3 < scan.delta_nu0_std_hz < 1e5
+    assert abs(scan.delta_nu0_hz - nu0) < 4 * scan.delta_nu0_std_hz
+    assert reduce_scan(blocks[:1], "close", 1, phi_b) is None
+
+
+def test_format_g() -> None:
+    assert format_g(6.674301e-11, 1.5e-15) == "G = 6.67430(15) x 1e-11 m^3 kg^-1 s^-2"
+    assert format_g(6.6736e-11, 3.6e-14) == "G = 6.6736(36) x 1e-11 m^3 kg^-1 s^-2"
+
+
+def test_extract_g_inverts_the_model(cfg2: ApparatusConfig) -> None:
+    """A measured D equal to the model's prediction for G_true returns G_true, per k."""
+    model = CampaignModel(cfg2, AnalysisSettings(model_atoms=2000, budget_atoms=400))
+    g0 = cfg2.constants.G_m3_kg_s2
+    g_true = g0 * (1 + 300e-6)
+    s0 = model.source_rad(1, "close") - model.source_rad(1, "far")
+    d = -(g_true / g0) * s0
+    result = extract_g(model, {1: (d, 1e-5, -5.2e7, 0.0)})
+    assert result.G_m3_kg_s2 == pytest.approx(g_true, rel=1e-12)
+    assert result.stat_rel == pytest.approx(1e-5 / abs(s0) / (1 + 300e-6), rel=1e-9)
+    sigma_vr = next(b for b in result.budget if b.parameter == "sigma_vr_m_s")
+    assert sigma_vr.g_rel > 0
+    assert result.codata_diff_ppm == pytest.approx(300.0, abs=1e-3)
