@@ -90,6 +90,24 @@ def logging_us_per_shot(tmp: Path, n: int) -> float:
     return dt / n * 1e6
 
 
+def read_seconds(tmp: Path, n: int) -> float:
+    """Seconds for read_log on a log of ``n`` shots."""
+    from gctl.logfile import read_log
+    from sim_backend.config import SimulatorConfig
+    from sim_backend.instrument import Instrument
+
+    inst = Instrument(load_apparatus("config1"), SimulatorConfig(), seed=2)
+    path = tmp / "read.mcap"
+    with Recorder(path) as rec:
+        for i in range(n):
+            rec.write(records.SHOTS, inst.shoot(ShotTrigger(shot_id=i)))
+    t0 = time.perf_counter()
+    log = read_log(path)
+    dt = time.perf_counter() - t0
+    assert log.n_shots == n
+    return dt
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--shots", type=int, default=20000, help="pipelined run (default 20000)")
@@ -109,6 +127,7 @@ def main() -> None:
         physics = physics_us_per_shot([], 5000)
         physics_naive = physics_us_per_shot(naive_sets, 5)
         logging = logging_us_per_shot(tmp, 20000)
+        read_s = read_seconds(tmp, 100_000)
     total = 1e6 / fast
     print(f"end to end, pipelined (window {args.window}): {fast:9.0f} shots/s")
     print(f"end to end, one shot at a time:        {unpiped:9.0f} shots/s")
@@ -122,6 +141,7 @@ def main() -> None:
     print(f"  logging (MCAP write)     {logging:7.1f} us")
     print(f"  transport, serialization, sequencer (rest) {total - physics - logging:7.1f} us")
     print(f"log size: {size / args.shots:.0f} bytes per shot (zstd)")
+    print(f"read_log of 100000 shots: {read_s:.2f} s")
     print(f"cores: {os.cpu_count()}, numpy {np.__version__}")
 
 

@@ -8,7 +8,6 @@ shots decoded in one JSON call. Imports neither the simulator nor the analysis.
 
 from __future__ import annotations
 
-import json
 import struct
 import types
 import typing
@@ -20,6 +19,7 @@ from typing import Any, BinaryIO, get_args, get_origin
 
 import lz4.frame
 import numpy as np
+import pydantic_core
 import zstandard
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
@@ -212,7 +212,7 @@ def read_log(path: Path | str) -> CampaignLog:
                     stop = records.RunStop.model_validate_json(data)
         except (McapError, EOFError, ValueError, struct.error) as exc:
             truncated, message = True, f"{type(exc).__name__}: {exc}"
-    rows = json.loads(b"[" + b",".join(shot_payloads) + b"]")
+    rows = pydantic_core.from_json(b"[" + b",".join(shot_payloads) + b"]", cache_strings="keys")
     shots = _columns(rows)
     blocks = lists[records.BLOCKS]
     shots["block"] = _block_column(shots["shot_id"], blocks)
