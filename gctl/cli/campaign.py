@@ -1,5 +1,8 @@
 """``gctl campaign run``: a campaign end to end (plan -> rig -> MCAP log -> G).
 
+The end-of-run analysis is analysis.campaign (the same as ``gctl analyze LOG``); the progress
+bar's running estimate is the sequencer's simple one (gctl.sequencer.estimate).
+
 Without ``--connect`` it starts the simulated instrument as a child process on a free loopback
 port and stops it on every exit path. Ctrl-C stops after the shots in flight and closes the log.
 """
@@ -25,7 +28,6 @@ from gctl.cli.common import (
 from gctl.config.loader import ConfigError
 
 if TYPE_CHECKING:
-    from gctl.sequencer.predict import Predictions
     from gctl.sequencer.runner import Outcome
 
 
@@ -60,6 +62,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="embedded simulator only: simulator config override",
+    )
+    run.add_argument(
+        "--analysis-atoms",
+        type=int,
+        metavar="N",
+        help="atoms per cloud for the end-of-run analysis model (default: the analysis default)",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_option(run)
@@ -206,16 +214,29 @@ def run_campaign(args: argparse.Namespace) -> int:
                 ),
             )
         bar.close()
-    return _report(args, out, outcome, predictions)
+    return _report(args, out, outcome)
 
 
-def _report(args: argparse.Namespace, out: Path, outcome: Outcome, predictions: Predictions) -> int:
-    """Read the log back, estimate G, print; the exit status follows the run status."""
+def _report(args: argparse.Namespace, out: Path, outcome: Outcome) -> int:
+    """Analyse the log (analysis.campaign), print; the exit status follows the run status."""
+    from analysis.campaign import AnalysisError, analyze
+    from analysis.gvalue import AnalysisSettings
+    from gctl.cli.analyze import result_json
     from gctl.logfile import read_log
-    from gctl.sequencer.estimate import estimate_g
 
     log = read_log(out)
-    estimate = estimate_g(log, predictions) if outcome.status != "fault" else None
+    result, problem = None, ""
+    if outcome.status != "fault":
+        atoms = args.analysis_atoms
+        settings = (
+            AnalysisSettings(model_atoms=atoms, budget_atoms=min(atoms, 4000))
+            if atoms
+            else AnalysisSettings()
+        )
+        try:
+            result = analyze(log, "direct", settings)
+        except AnalysisError as exc:
+            problem = str(exc)
     if args.json:
         print_json(
             {
@@ -223,29 +244,15 @@ def _report(args: argparse.Namespace, out: Path, outcome: Outcome, predictions: 
                 "status": outcome.status,
                 "message": outcome.message,
                 "n_shots": log.n_shots,
-                "scans": [s.model_dump(mode="json") for s in log.scans],
-                "estimate": None
-                if estimate is None
-                else {
-                    "G_m3_kg_s2": estimate.G_m3_kg_s2,
-                    "G_std_m3_kg_s2": estimate.G_std_m3_kg_s2,
-                    "ratio_to_nominal": estimate.ratio_to_nominal,
-                    "n_cycles": estimate.n_cycles,
-                    "method": estimate.method,
-                    "blocks": [vars(b) for b in estimate.blocks],
-                },
+                "analysis": result_json(result) if result is not None else None,
+                "analysis_problem": problem or None,
             }
         )
     else:
-        for s in log.scans:
-            print(
-                f"Delta nu_0 {s.position:>5}: {s.delta_nu0_hz / 1e6:+.6f} +- "
-                f"{s.delta_nu0_std_hz / 1e6:.6f} MHz (model {s.model_delta_nu0_hz / 1e6:+.6f})"
-            )
-        if estimate is not None:
-            print("\n".join(estimate.summary_lines()))
-        elif outcome.status != "fault":
-            print("no G estimate: no complete close/far cycle")
+        if result is not None:
+            print("\n".join(result.summary_lines()))
+        elif problem:
+            print(f"no analysis: {problem}")
         print(f"log: {out} ({log.n_shots} shots, {outcome.status})")
     if outcome.status == "fault":
         print(f"gctl: fault: {outcome.message}", file=sys.stderr)

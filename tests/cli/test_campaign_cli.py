@@ -14,6 +14,7 @@ from gctl.logfile import read_log
 
 GCTL = str(Path(__file__).resolve().parents[2] / ".venv" / "bin" / "gctl")
 FAST_SIM = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
+FAST_SIM += ["--analysis-atoms", "500"]
 PLAN = """
 name = "test"
 model_atoms = 300
@@ -40,11 +41,12 @@ def test_campaign_prints_g_and_recovers_a_changed_truth(tmp_path: Path) -> None:
     assert done.returncode == 0, done.stderr
     assert "plan: 2500 shots in 22 blocks" in done.stderr
     assert "shot/s" in done.stderr  # the progress bar
-    match = re.search(r"G = (\S+) \+- (\S+) m\^3.*G/G_nominal = (\S+),", done.stdout)
+    match = re.search(r"G = (\d+)\.(\d+)\((\d+)\) x 1e-11 m\^3 kg\^-1 s\^-2", done.stdout)
     assert match, done.stdout
-    ratio, rel_std = float(match.group(3)), float(match.group(2)) / float(match.group(1))
-    assert abs(ratio - 1.01) < max(5 * rel_std, 3e-3)
-    assert "Delta nu_0 close" in done.stdout and "Delta nu_0   far" in done.stdout
+    g = float(f"{match.group(1)}.{match.group(2)}") * 1e-11
+    g_std = int(match.group(3)) * 10.0 ** -len(match.group(2)) * 1e-11
+    assert abs(g / G_TRUE - 1.0) < max(5 * g_std / g, 3e-3)
+    assert "Delta nu_0 close" in done.stdout and "Delta nu_0 far" in done.stdout
     log = read_log(out)
     assert not log.truncated and log.n_shots == 2500
     assert log.run_stop is not None and log.run_stop.status == "completed"
@@ -113,7 +115,9 @@ def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
         assert children, "the backend child should be running"
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
-        stdout, _ = proc.communicate(timeout=60)
+        proc.wait(timeout=60)
+        assert proc.stdout is not None
+        stdout = proc.stdout.read()
     finally:
         if proc.poll() is None:
             proc.kill()

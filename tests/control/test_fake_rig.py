@@ -13,6 +13,7 @@ from gctl.logfile import read_log
 from gctl.protocol.transport import free_tcp_endpoint
 
 HERE = Path(__file__).parent
+ANALYSIS = ["--analysis-atoms", "200"]
 PLAN = """
 name = "fake"
 [scan]
@@ -44,7 +45,7 @@ def test_campaign_against_fake_rig(tmp_path: Path) -> None:
         assert rig.stdout is not None and rig.stdout.readline().strip() == "ready"
         argv = ["campaign", "run", str(plan), "--connect", endpoint, "--out", str(log_path)]
         done = subprocess.run(
-            [sys.executable, "-c", SEQUENCER, *argv, "--json", "--no-progress"],
+            [sys.executable, "-c", SEQUENCER, *argv, "--json", "--no-progress", *ANALYSIS],
             capture_output=True,
             text=True,
             timeout=120,
@@ -57,10 +58,11 @@ def test_campaign_against_fake_rig(tmp_path: Path) -> None:
     assert flag.strip() == "False"
     result = json.loads(out)
     assert result["status"] == "completed"
-    assert [s["position"] for s in result["scans"]] == ["close", "far"]
+    scans = result["analysis"]["scans"]
+    assert sorted(s["position"] for s in scans) == ["close", "far"]
     # The fake's ellipse phase is pi/2 at its centre detunings, so the scan finds them
     # (offset by the model's Phi_B - pi/2, a few mrad, over the slope).
-    for scan in result["scans"]:
+    for scan in scans:
         centre = {"close": -16.9e6, "far": 53.3e6}[scan["position"]]
         assert abs(scan["delta_nu0_hz"] - centre) < 0.5e6
     log = read_log(log_path)
