@@ -142,6 +142,8 @@ def run_campaign(args: argparse.Namespace) -> int:
     if args.connect and (args.truth_set or args.sim_set or args.seed is not None):
         raise UserError("--truth-set, --sim-set and --seed apply to the embedded simulator only")
     cfg = apparatus_from_args(args)
+    if not args.connect:  # an embedded simulator that stops answering will not come back
+        plan = plan.model_copy(update={"resume_timeout_s": 0.0})
     out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
     stop = threading.Event()
     with ExitStack() as stack:

@@ -80,6 +80,9 @@ class CampaignPlan(Strict):
     measurement: MeasurementPlan = MeasurementPlan()
     timing: InstrumentTiming = InstrumentTiming()
     window: int = Field(32, ge=1, le=4096, description="shot triggers in flight")
+    resume_timeout_s: float = Field(
+        60.0, ge=0, le=86400, description="how long to wait for a silent rig; 0: fault at once"
+    )
     model_atoms: int = Field(
         1000, ge=1, le=1_000_000, description="atoms per cloud for model predictions"
     )

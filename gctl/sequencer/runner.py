@@ -4,8 +4,10 @@
 commanded yet); ``run(recorder)`` executes it and logs every command, acknowledgement, device
 state, block, scan fit, shot and event. Shot triggers are pipelined within a block (``window``
 in flight); settings change only between blocks, after the block's shots are all back. A set
-``stop`` event ends the run after the shots in flight (status "interrupted"); a refused or
-unanswered command, a lost node or a failed scan fit ends it with status "fault".
+``stop`` event ends the run after the shots in flight (status "interrupted"). An unanswered
+command or a lost node pauses the run until the rig answers again (``resume_timeout_s``), then
+the block is run again; a refused command, a rig gone for longer, or a failed scan fit ends the
+run with status "fault".
 """
 
 from __future__ import annotations
@@ -54,7 +56,15 @@ class PlanError(ValueError):
 
 
 class FaultError(RuntimeError):
-    """The run cannot continue (device refused or silent, node lost, fit failed)."""
+    """The run cannot continue (device refused, device gone for too long, fit failed)."""
+
+
+class _StoppedError(Exception):
+    """The operator stopped the run while it was paused."""
+
+
+class NodeLostError(RuntimeError):
+    """A node's liveliness token disappeared (the run pauses until its devices are back)."""
 
 
 @dataclass
@@ -128,6 +138,8 @@ class Sequencer:
         except (FaultError, RequestError, NoReplyError, FitError) as exc:
             outcome.status, outcome.message = "fault", str(exc)
             self._event("fault", str(exc))
+        except _StoppedError:
+            pass  # reported as interrupted below
         finally:
             node_sub.undeclare()
             state_sub.undeclare()
@@ -151,7 +163,7 @@ class Sequencer:
                 fit = outcome.scans.get(spec.position)
                 dnu0 = fit.delta_nu0_hz if fit else self.predictions.delta_nu0_hz(spec.position)
                 detuning = dnu0 * (1.0 + self.plan.measurement.detuning_offset_rel)
-            ack, shots = self._block(spec, detuning)
+            ack, shots = self._block_resuming(spec, detuning)
             if len(shots) < spec.n_shots:
                 return  # stopped inside the block
             k = np.array([s.k_sign for s in shots])
@@ -197,6 +209,38 @@ class Sequencer:
         self.progress(0, f"Dnu0 {position} = {fit.delta_nu0_hz / 1e6:.4f} MHz")
         return fit
 
+    def _block_resuming(
+        self, spec: schedule.BlockSpec, detuning_hz: float
+    ) -> tuple[RamanSettings, list[ShotResult]]:
+        """Run a block; if the rig stops answering, pause, wait for it, re-command every
+        setting and run the whole block again (its partial shots stay logged)."""
+        while True:
+            try:
+                return self._block(spec, detuning_hz)
+            except (NoReplyError, NodeLostError) as exc:
+                self._pause(str(exc))
+
+    def _pause(self, reason: str) -> None:
+        """Wait up to plan.resume_timeout_s for every device; FaultError if they stay away."""
+        timeout_s = self.plan.resume_timeout_s
+        if timeout_s <= 0:
+            raise FaultError(reason)
+        self._event("pause", f"{reason}; waiting up to {timeout_s:g} s for the rig")
+        self.progress(0, "paused: rig not answering")
+        deadline = time.monotonic() + timeout_s
+        while not self._stop.is_set():
+            try:
+                self.rig.wait_ready(timeout_s=min(1.0, max(deadline - time.monotonic(), 0.0)))
+                break
+            except NoReplyError:
+                if time.monotonic() >= deadline:
+                    raise FaultError(f"{reason}; rig not back after {timeout_s:g} s") from None
+        if self._stop.is_set():
+            raise _StoppedError
+        self._lost.clear()
+        self._requested.clear()  # a restarted driver may hold other settings
+        self._event("resume", "rig answering again; re-running the block")
+
     def _block(
         self, spec: schedule.BlockSpec, detuning_hz: float
     ) -> tuple[RamanSettings, list[ShotResult]]:
@@ -233,7 +277,7 @@ class Sequencer:
             if self._stop.is_set():
                 break
             if self._lost:
-                raise FaultError(f"node lost: {', '.join(self._lost)}")
+                raise NodeLostError(f"node lost: {', '.join(self._lost)}")
             k = (spec.k_sign if i % 2 == 0 else -spec.k_sign) if spec.k_reversal else None
             trigger = ShotTrigger(shot_id=self._next_shot, k_sign=k)  # type: ignore[arg-type]
             pending.append(self.rig.request("shot", trigger, ShotResult))

@@ -2,11 +2,13 @@
 plain zenoh and json (no gctl imports): proves the sequencer talks to devices, not to the
 simulator. Shots lie on an ellipse whose phase is pi/2 plus a linear function of the detuning.
 
-Usage: python fake_rig.py ENDPOINT   (prints "ready" when serving; stops on SIGTERM)
+Usage: python fake_rig.py ENDPOINT [EXIT_AFTER]   (prints "ready" when serving; stops on SIGTERM;
+with EXIT_AFTER it dies abruptly, like a crash, at that many shots)
 """
 
 import json
 import math
+import os
 import random
 import signal
 import sys
@@ -45,6 +47,8 @@ limits = {
     },
 }
 rng = random.Random(1)
+exit_after = int(sys.argv[2]) if len(sys.argv) > 2 else -1
+n_shots = [0]
 
 
 def command(device):
@@ -65,6 +69,9 @@ def limits_of(device):
 
 
 def shot(query):
+    if n_shots[0] == exit_after:
+        os._exit(3)
+    n_shots[0] += 1
     trigger = json.loads(query.payload.to_bytes())
     raman, coils = state["raman"], state["coils"]
     position = state["source_mass"]["position"]

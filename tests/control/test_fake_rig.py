@@ -1,5 +1,6 @@
-"""The sequencer against a second, minimal implementation of the protocol (fake_rig.py):
-it completes a campaign and never loads the simulator."""
+"""The sequencer against a second, minimal implementation of the protocol (fake_rig.py): it
+completes a campaign, pausing and resuming when the rig crashes and comes back, and never loads
+the simulator."""
 
 from __future__ import annotations
 
@@ -33,27 +34,38 @@ SEQUENCER = textwrap.dedent(
 )
 
 
+def start_rig(endpoint: str, *extra: str) -> subprocess.Popen[str]:
+    cmd = [sys.executable, str(HERE / "fake_rig.py"), endpoint, *extra]
+    rig = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
+    assert rig.stdout is not None and rig.stdout.readline().strip() == "ready"
+    return rig
+
+
 def test_campaign_against_fake_rig(tmp_path: Path) -> None:
     endpoint = free_tcp_endpoint()
     plan = tmp_path / "plan.toml"
     plan.write_text(PLAN)
     log_path = tmp_path / "fake.mcap"
-    rig = subprocess.Popen(
-        [sys.executable, str(HERE / "fake_rig.py"), endpoint], stdout=subprocess.PIPE, text=True
-    )
+    crashing = start_rig(endpoint, "300")
+    rig = None
     try:
-        assert rig.stdout is not None and rig.stdout.readline().strip() == "ready"
         argv = ["campaign", "run", str(plan), "--connect", endpoint, "--out", str(log_path)]
-        done = subprocess.run(
+        sequencer = subprocess.Popen(
             [sys.executable, "-c", SEQUENCER, *argv, "--json", "--no-progress", *ANALYSIS],
-            capture_output=True,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
             text=True,
-            timeout=120,
         )
+        assert crashing.wait(timeout=60) == 3  # died at its 300th shot, queries in flight
+        rig = start_rig(endpoint)
+        stdout, stderr = sequencer.communicate(timeout=120)
     finally:
-        rig.terminate()
-        rig.wait(timeout=10)
-    assert done.returncode == 0, done.stderr
+        for proc in (crashing, rig):
+            if proc is not None and proc.poll() is None:
+                proc.terminate()
+                proc.wait(timeout=10)
+    assert sequencer.returncode == 0, stderr
+    done = subprocess.CompletedProcess(argv, 0, stdout, stderr)
     out, flag = done.stdout.rsplit("SIM_BACKEND_LOADED", 1)
     assert flag.strip() == "False"
     result = json.loads(out)
@@ -66,6 +78,8 @@ def test_campaign_against_fake_rig(tmp_path: Path) -> None:
         centre = {"close": -16.9e6, "far": 53.3e6}[scan["position"]]
         assert abs(scan["delta_nu0_hz"] - centre) < 0.5e6
     log = read_log(log_path)
-    assert log.n_shots == 10 * 40 + 320
+    assert [e.kind for e in log.events][:2] == ["pause", "resume"]
+    assert "no device answered" in log.events[0].message
+    assert log.n_shots > 10 * 40 + 320  # the interrupted block's shots, then all again
     assert log.run_stop is not None and log.run_stop.status == "completed"
     assert log.run_start is not None and log.run_start.seeds["backend"] is None
