@@ -26,10 +26,16 @@ class Detection(Section):
 
     contrast_upper: float = Field(0.45, gt=0, lt=1)
     contrast_lower: float = Field(0.45, gt=0, lt=1)
-    contrast_jitter_rel: float = Field(0.01, ge=0, le=0.5, description="shot-to-shot, relative")
+    contrast_jitter_rel: float = Field(0.003, ge=0, le=0.5, description="shot-to-shot, relative")
     offset_upper: float = Field(0.5, gt=0, lt=1)
     offset_lower: float = Field(0.5, gt=0, lt=1)
-    noise_std: float = Field(2e-3, ge=0, le=0.1, description="technical detection noise on P")
+    noise_std: float = Field(
+        5e-4,
+        ge=0,
+        le=0.1,
+        description="technical detection noise on P; with projection noise of 1e6 atoms and "
+        "contrast 0.45 about 3 mrad of phase noise per output, as in current gradiometers",
+    )
     projection_noise: bool = Field(True, description="add sqrt(P(1-P)/N) quantum projection noise")
     atoms_mean: float = Field(1e6, gt=0, le=1e10, description="mean detected atoms per cloud")
     atoms_jitter_rel: float = Field(0.05, ge=0, le=0.5)

@@ -69,20 +69,20 @@ def block_phases(
 def combine(
     blocks: list[BlockPhase], pattern_len: int, predictions: Predictions
 ) -> GEstimate | None:
-    """G from block phases; None until a cycle has both positions."""
+    """G from block phases; None until a cycle has both positions. O(len(blocks))."""
+    groups: dict[tuple[int, int], dict[str, list[float]]] = {}
+    for b in blocks:
+        by_pos = groups.setdefault((b.ordinal // pattern_len, b.k_sign), {"close": [], "far": []})
+        by_pos[b.position].append(b.gravity_rad)
     ratios = []
-    cycles = sorted({b.ordinal // pattern_len for b in blocks})
-    for cycle in cycles:
-        for k in (1, -1):
-            mine = [b for b in blocks if b.ordinal // pattern_len == cycle and b.k_sign == k]
-            close = [b.gravity_rad for b in mine if b.position == "close"]
-            far = [b.gravity_rad for b in mine if b.position == "far"]
-            if close and far:
-                model = predictions.gravity_rad("close", k) - predictions.gravity_rad("far", k)
-                ratios.append((np.mean(close) - np.mean(far)) / model)
+    for (_cycle, k), by_pos in sorted(groups.items()):
+        if by_pos["close"] and by_pos["far"]:
+            model = predictions.gravity_rad("close", k) - predictions.gravity_rad("far", k)
+            ratios.append((np.mean(by_pos["close"]) - np.mean(by_pos["far"])) / model)
     if not ratios:
         return None
     ratio = float(np.mean(ratios))
     std = float(np.std(ratios, ddof=1) / np.sqrt(len(ratios))) if len(ratios) > 1 else np.nan
     g_nom = predictions.cfg.constants.G_m3_kg_s2
-    return GEstimate(g_nom * ratio, g_nom * std, ratio, len(cycles), blocks)
+    n_cycles = len({cycle for cycle, _k in groups})
+    return GEstimate(g_nom * ratio, g_nom * std, ratio, n_cycles, blocks)
