@@ -28,6 +28,9 @@ from gctl.cli.common import (
 from gctl.config.loader import ConfigError
 
 if TYPE_CHECKING:
+    from gctl.config.schema import ApparatusConfig
+    from gctl.records import RunStart, RunStop
+    from gctl.sequencer.plan import CampaignPlan
     from gctl.sequencer.runner import Outcome
 
 
@@ -117,17 +120,49 @@ class _StopOnSigint:
         signal.signal(signal.SIGINT, self._old)
 
 
+def _run_start(
+    plan: CampaignPlan, plan_text: str, cfg: ApparatusConfig, endpoint: str, embedded: bool
+) -> RunStart:
+    from gctl import provenance
+    from gctl.records import RunStart
+
+    return RunStart(
+        campaign=plan.name,
+        rig=plan.rig,
+        endpoint=endpoint,
+        plan_toml=plan_text,
+        plan=plan.model_dump(mode="json"),
+        apparatus=cfg.model_dump(mode="json"),
+        seeds={"backend": plan.backend_seed if embedded else None, "model": plan.model_seed},
+        versions=provenance.versions(),
+        git_revision=provenance.git_revision(),
+        argv=sys.argv,
+        started_unix_s=time.time(),
+    )
+
+
+def _run_stop(outcome: Outcome) -> RunStop:
+    from gctl.records import RunStop
+
+    return RunStop(
+        status=outcome.status,
+        message=outcome.message,
+        n_shots=outcome.n_shots,
+        stopped_unix_s=time.time(),
+    )
+
+
 def run_campaign(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from gctl import provenance, records
+    from gctl import records
     from gctl.backend_process import BackendError, BackendProcess
     from gctl.protocol.client import NoReplyError
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
     from gctl.recorder import Recorder
     from gctl.sequencer.plan import load_plan
     from gctl.sequencer.predict import Predictions
-    from gctl.sequencer.runner import PlanError, Sequencer
+    from gctl.sequencer.runner import Outcome, PlanError, Sequencer
 
     overrides = list(args.plan_set)
     if args.shots is not None:
@@ -186,35 +221,17 @@ def run_campaign(args: argparse.Namespace) -> int:
         seq.progress = progress
         with Recorder(out) as rec:
             rec.write(
-                records.RUN_START,
-                records.RunStart(
-                    campaign=plan.name,
-                    rig=plan.rig,
-                    endpoint=endpoint,
-                    plan_toml=plan_text,
-                    plan=plan.model_dump(mode="json"),
-                    apparatus=cfg.model_dump(mode="json"),
-                    seeds={
-                        "backend": plan.backend_seed if backend else None,
-                        "model": plan.model_seed,
-                    },
-                    versions=provenance.versions(),
-                    git_revision=provenance.git_revision(),
-                    argv=sys.argv,
-                    started_unix_s=time.time(),
-                ),
+                records.RUN_START, _run_start(plan, plan_text, cfg, endpoint, backend is not None)
             )
-            with _StopOnSigint(stop):
-                outcome = seq.run(rec)
-            rec.write(
-                records.RUN_STOP,
-                records.RunStop(
-                    status=outcome.status,
-                    message=outcome.message,
-                    n_shots=outcome.n_shots,
-                    stopped_unix_s=time.time(),
-                ),
-            )
+            try:
+                with _StopOnSigint(stop):
+                    outcome = seq.run(rec)
+            except BaseException as exc:  # a second Ctrl-C, or a bug: still close the run
+                status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "fault"
+                message = f"aborted: {type(exc).__name__}: {exc}"
+                rec.write(records.RUN_STOP, _run_stop(Outcome(status, message, seq.n_shots)))
+                raise
+            rec.write(records.RUN_STOP, _run_stop(outcome))
         bar.close()
     return _report(args, out, outcome)
 

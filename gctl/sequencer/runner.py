@@ -109,6 +109,11 @@ class Sequencer:
         self._n_shots = 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)
 
+    @property
+    def n_shots(self) -> int:
+        """Shots received and logged so far."""
+        return self._n_shots
+
     # ---------------------------------------------------------------- before the run
     def prepare(self, timeout_s: float = 30.0) -> schedule.PlanCost:
         """Wait for the devices, fetch limits, check the plan (PlanError lists every problem)."""

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 from gctl.config.schema import ApparatusConfig
 from gctl.limits import CoilLimits, LimitError, RamanLimits, SourceMassLimits
 from gctl.protocol.apparatus import coil_settings
-from gctl.protocol.messages import RamanSettings, SourceMassSettings
+from gctl.protocol.messages import Message, RamanSettings, SourceMassSettings
 from gctl.sequencer.plan import LETTERS, CampaignPlan, Position
 
 # Measured on simulator logs (benchmarks/bench_campaign.py: 83 B/shot, zstd), rounded up.
@@ -96,9 +98,9 @@ def check_plan(
     predicted Delta nu_0; the scanned value is checked again when it is commanded."""
     problems: list[str] = []
 
-    def check(fn: object, *args: object) -> None:
+    def check(fn: Callable[[Any], None], settings: Message) -> None:
         try:
-            fn(*args)  # type: ignore[operator]
+            fn(settings)
         except LimitError as exc:
             if str(exc) not in problems:
                 problems.append(str(exc))
