@@ -51,11 +51,11 @@ def test_model_phase_json(preset: str) -> None:
 
 
 def test_model_phase_text_and_set_override() -> None:
-    base = json.loads(run("model", "phase", "--json").stdout)
-    out = run("model", "phase", "--json", "--set", "interferometer.T_s=0.2")
-    assert json.loads(out.stdout)["T_s"] == 0.2
+    base = json.loads(run("model", "phase", "--preset", "config2", "--json").stdout)
+    out = run("model", "phase", "--preset", "config2", "--json", "--set", "interferometer.T_s=0.25")
+    assert json.loads(out.stdout)["T_s"] == 0.25
     assert json.loads(out.stdout)["phi_rad"] != base["phi_rad"]
-    text = run("model", "phase")
+    text = run("model", "phase", "--preset", "config2")
     assert text.returncode == 0 and "Phi (close - far)" in text.stdout
 
 
