@@ -11,7 +11,13 @@ import sys
 import threading
 
 from gctl.backend_process import READY
-from gctl.cli.common import UserError, add_config_options, apparatus_from_args
+from gctl.cli.common import (
+    UserError,
+    add_config_options,
+    add_json_option,
+    apparatus_from_args,
+    print_json,
+)
 from gctl.protocol.keys import check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
 
@@ -48,6 +54,24 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="stop when stdin closes (a parent process holding the pipe has exited)",
     )
     serve.set_defaults(func=run_serve)
+    check = sub.add_parser(
+        "check",
+        help="check a running rig (simulated or a lab driver) against the protocol",
+        description="Protocol conformance checks (gctl.conformance). This MOVES the source mass "
+        "and changes the Raman and coil settings: use it on a rig that is safe to drive.",
+    )
+    check.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
+    check.add_argument(
+        "--connect",
+        metavar="ENDPOINT",
+        default=DEFAULT_ENDPOINT,
+        help=f"default {DEFAULT_ENDPOINT}",
+    )
+    check.add_argument(
+        "--timeout", type=float, default=10.0, help="seconds to wait for the devices (default 10)"
+    )
+    add_json_option(check)
+    check.set_defaults(func=run_check)
 
 
 def run_serve(args: argparse.Namespace) -> int:
@@ -84,3 +108,29 @@ def run_serve(args: argparse.Namespace) -> int:
 def _stop_on_eof(stop: threading.Event) -> None:
     sys.stdin.read()
     stop.set()
+
+
+def run_check(args: argparse.Namespace) -> int:
+    """Exit status 0 when every "must" check passes."""
+    from dataclasses import asdict
+
+    from gctl.conformance import check_rig
+    from gctl.protocol.transport import open_session
+
+    try:
+        rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
+        with open_session(connect=[endpoint]) as session:
+            results = check_rig(session, rig, args.timeout)
+    except Exception as exc:  # zenoh.ZError when nothing listens there
+        raise UserError(f"cannot check {args.connect}: {exc}") from None
+    ok = all(r.passed for r in results if r.level == "must")
+    if args.json:
+        print_json(
+            {"rig": rig, "endpoint": endpoint, "ok": ok, "checks": [asdict(r) for r in results]}
+        )
+    else:
+        for r in results:
+            mark = "ok  " if r.passed else ("FAIL" if r.level == "must" else "warn")
+            print(f"{mark} [{r.level:6}] {r.name}: {r.detail}")
+        print(f"rig {rig!r} at {endpoint}: {'conforms' if ok else 'does NOT conform'}")
+    return 0 if ok else 1

@@ -104,7 +104,9 @@ class Sequencer:
         self._acks: dict[str, Message] = {}
         self._requested: dict[str, Message] = {}
         self._lost: list[str] = []
-        self._next_shot = 0
+        # Shot ids increase across runs too (a driver refuses an id not above its last one):
+        # start at the Unix time in microseconds, faster than any shot rate.
+        self._next_shot = time.time_ns() // 1000
         self._block_index = 0
         self._n_shots = 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)

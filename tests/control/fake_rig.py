@@ -51,11 +51,24 @@ exit_after = int(sys.argv[2]) if len(sys.argv) > 2 else -1
 n_shots = [0]
 
 
+def invalid(query, message):
+    error = {"schema_version": 1, "code": "invalid", "message": message, "limit": None}
+    query.reply_err(json.dumps(error))
+
+
 def command(device):
     def handle(query):
         request = json.loads(query.payload.to_bytes())
+        if set(request) != set(state[device]):
+            invalid(query, f"expected the fields {sorted(state[device])}")
+            return
         if device == "raman" and abs(request["detuning_hz"]) > 1e8:
-            error = {"schema_version": 1, "code": "limit", "message": "too far", "limit": "x"}
+            error = {
+                "schema_version": 1,
+                "code": "limit",
+                "message": "detuning outside [-1e8, 1e8] Hz",
+                "limit": "raman.detuning_hz",
+            }
             query.reply_err(json.dumps(error))
             return
         state[device] = request

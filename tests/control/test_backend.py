@@ -81,7 +81,7 @@ def test_commands_states_and_shots(backend: tuple[str, BackendProcess]) -> None:
         assert ack.detuning_hz == pytest.approx(-16.9e6, abs=1e-9)  # 1 mHz DDS step
         rig.command("source_mass", SourceMassSettings(position="close"), SourceMassSettings)
         rig.command("coils", COILS, CoilSettings)
-        base = 1_000_000 + time.monotonic_ns() % 1_000_000
+        base = time.time_ns() // 1000  # above any id used before (as the sequencer does)
         pending = [
             rig.request("shot", ShotTrigger(shot_id=base + i, k_sign=(1, -1)[i % 2]), ShotResult)
             for i in range(50)

@@ -1,0 +1,205 @@
+"""Protocol conformance checks of a running rig (simulated or a lab driver).
+
+``check_rig(session, rig)`` commands every device (it MOVES the source mass and changes the
+Raman and coil settings; run it on a rig that is safe to drive) and checks what comes back
+against docs/protocol.md. ``gctl backend check --connect ENDPOINT`` runs it. "must" checks are
+what the sequencer relies on; "should" checks are good practice (reported, not fatal).
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Literal
+
+import zenoh
+
+from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
+from gctl.protocol.client import RequestError, RigClient
+from gctl.protocol.keys import DEVICES, cmd_key, node_wildcard, state_wildcard
+from gctl.protocol.messages import (
+    CoilSettings,
+    RamanSettings,
+    ShotResult,
+    ShotTrigger,
+    SourceMassSettings,
+)
+
+Level = Literal["must", "should"]
+
+
+@dataclass(frozen=True)
+class Check:
+    name: str
+    level: Level
+    passed: bool
+    detail: str
+
+
+class _Checker:
+    def __init__(self, session: zenoh.Session, rig: str, ready_timeout_s: float) -> None:
+        self.session = session
+        self.ready_timeout_s = ready_timeout_s
+        self.rig_name = rig
+        self.rig = RigClient(session, rig)
+        self.results: list[Check] = []
+        self.raman_ack: RamanSettings | None = None
+        self.coil_ack: CoilSettings | None = None
+        self.position: str | None = None
+        self.next_id = time.time_ns() // 1000  # above any earlier run's ids (see the sequencer)
+
+    def check(self, name: str, level: Level, fn: Callable[[], str]) -> bool:
+        try:
+            detail, passed = fn(), True
+        except Exception as exc:  # a checker reports every failure, whatever it is
+            detail, passed = f"{type(exc).__name__}: {exc}", False
+        self.results.append(Check(name, level, passed, detail))
+        return passed
+
+    def run(self) -> list[Check]:
+        if not self.check("devices served", "must", self.served):
+            return self.results
+        self.check("liveliness token", "should", self.token)
+        if not self.check("limits", "must", self.limits):
+            return self.results
+        self.check("raman acknowledges", "must", self.raman)
+        self.check("raman refuses out-of-limit detuning", "must", self.raman_refusal)
+        self.check("invalid message refused", "must", self.invalid)
+        self.check("source mass moves", "must", self.mass)
+        self.check("coils acknowledge", "must", self.coils)
+        self.check("state published", "should", self.state)
+        self.check("shot reports its settings", "must", self.shot)
+        self.check("per-shot k_sign honoured", "must", self.k_override)
+        self.check("pipelined shots answered in order", "must", self.pipelined)
+        self.check("repeated shot id refused", "should", self.repeated_id)
+        return self.results
+
+    def served(self) -> str:
+        self.rig.wait_ready(timeout_s=self.ready_timeout_s)
+        return ", ".join(cmd_key(self.rig_name, d) for d in DEVICES)
+
+    def token(self) -> str:
+        replies = list(self.session.liveliness().get(node_wildcard(self.rig_name), timeout=2))
+        names = [str(r.ok.key_expr) for r in replies if r.ok is not None]
+        assert names, f"no token under {node_wildcard(self.rig_name)}"
+        return ", ".join(names)
+
+    def limits(self) -> str:
+        self.raman_limits = self.rig.limits("raman", RamanLimits)
+        self.mass_limits = self.rig.limits("source_mass", SourceMassLimits)
+        self.coil_limits = self.rig.limits("coils", CoilLimits)
+        return f"positions {self.mass_limits.positions}, T {self.raman_limits.T_s}"
+
+    def _raman(self, detuning_hz: float) -> RamanSettings:
+        t = self.raman_limits.T_s
+        return RamanSettings(detuning_hz=detuning_hz, k_sign=1, T_s=0.5 * (t.min + t.max))
+
+    def raman(self) -> str:
+        r = self.raman_limits.detuning_hz
+        want = self._raman(0.5 * (r.min + r.max) + 0.1234)
+        self.raman_ack = self.rig.command("raman", want, RamanSettings)
+        assert self.raman_ack.k_sign == want.k_sign and self.raman_ack.T_s == want.T_s
+        assert abs(self.raman_ack.detuning_hz - want.detuning_hz) < 1.0, "detuning off by > 1 Hz"
+        return f"applied {self.raman_ack.detuning_hz} Hz for {want.detuning_hz} Hz"
+
+    def raman_refusal(self) -> str:
+        r = self.raman_limits.detuning_hz
+        try:
+            self.rig.command("raman", self._raman(r.max + abs(r.max) + 1e6), RamanSettings)
+        except RequestError as exc:
+            assert exc.error.code == "limit", f"code {exc.error.code!r}, expected 'limit'"
+            assert exc.error.limit == "raman.detuning_hz", f"limit named {exc.error.limit!r}"
+            return exc.error.message
+        raise AssertionError("accepted a detuning above its own limit")
+
+    def invalid(self) -> str:
+        try:
+            self.rig.command("raman", SourceMassSettings(position="close"), RamanSettings)
+        except RequestError as exc:
+            assert exc.error.code == "invalid", f"code {exc.error.code!r}, expected 'invalid'"
+            return exc.error.message
+        raise AssertionError("accepted a SourceMassSettings as a raman command")
+
+    def mass(self) -> str:
+        for position in self.mass_limits.positions:
+            want = SourceMassSettings(position=position)
+            assert self.rig.command("source_mass", want, SourceMassSettings) == want
+        self.position = self.mass_limits.positions[-1]
+        return f"moved to {', '.join(self.mass_limits.positions)}"
+
+    def coils(self) -> str:
+        c = self.coil_limits
+        want = CoilSettings(
+            bias_current_a=0.5 * (c.bias_current_a.min + c.bias_current_a.max),
+            short_current_a=0.5 * (c.short_current_a.min + c.short_current_a.max),
+            pulse_start_after_pi_s=c.pulse_start_after_pi_s.min,
+            pulse_duration_s=c.pulse_duration_s.max,
+            pulse_enabled=True,
+        )
+        self.coil_ack = self.rig.command("coils", want, CoilSettings)
+        assert (
+            self.coil_ack.pulse_enabled and self.coil_ack.pulse_duration_s == want.pulse_duration_s
+        )
+        return "acknowledged"
+
+    def _settings(self) -> tuple[RamanSettings, CoilSettings, str]:
+        assert self.raman_ack and self.coil_ack and self.position, "needs the earlier checks"
+        return self.raman_ack, self.coil_ack, self.position
+
+    def state(self) -> str:
+        raman, _coils, _position = self._settings()
+        got = threading.Event()
+        sub = self.session.declare_subscriber(state_wildcard(self.rig_name), lambda _s: got.set())
+        try:
+            self.rig.command("raman", raman, RamanSettings)
+            assert got.wait(2.0), "no publication on gctl/<rig>/*/state within 2 s"
+        finally:
+            sub.undeclare()
+        return "received"
+
+    def _shot(self, k_sign: int | None = None) -> ShotResult:
+        trigger = ShotTrigger(shot_id=self.next_id, k_sign=k_sign)  # type: ignore[arg-type]
+        self.next_id += 1
+        result = self.rig.command("shot", trigger, ShotResult)
+        assert result.shot_id == trigger.shot_id, f"shot_id {result.shot_id} for {trigger.shot_id}"
+        return result
+
+    def shot(self) -> str:
+        raman, coils, position = self._settings()
+        r = self._shot()
+        assert r.mass_position == position, f"mass_position {r.mass_position!r}"
+        assert r.detuning_hz == raman.detuning_hz, f"detuning_hz {r.detuning_hz}"
+        assert r.k_sign == raman.k_sign and r.T_s == raman.T_s, "k_sign or T_s"
+        assert r.short_current_a == coils.short_current_a and r.pulse_enabled, "coil settings"
+        return f"p_upper {r.p_upper:.4f}, p_lower {r.p_lower:.4f}"
+
+    def k_override(self) -> str:
+        raman, _coils, _position = self._settings()
+        assert self._shot(-1).k_sign == -1, "k_sign -1 not applied"
+        assert self._shot().k_sign == raman.k_sign, "override leaked into the next shot"
+        return "ok"
+
+    def pipelined(self) -> str:
+        first = self.next_id
+        pending = [
+            self.rig.request("shot", ShotTrigger(shot_id=first + i), ShotResult) for i in range(32)
+        ]
+        self.next_id += 32
+        ids = [p.result().shot_id for p in pending]
+        assert ids == list(range(first, first + 32)), "replies out of order or missing"
+        return "32 in flight"
+
+    def repeated_id(self) -> str:
+        try:
+            self.rig.command("shot", ShotTrigger(shot_id=self.next_id - 1), ShotResult)
+        except RequestError as exc:
+            assert exc.error.code == "state", f"code {exc.error.code!r}, expected 'state'"
+            return exc.error.message
+        raise AssertionError("took a shot with an id already used")
+
+
+def check_rig(session: zenoh.Session, rig: str, ready_timeout_s: float = 10.0) -> list[Check]:
+    """Run every check in order (later checks need the earlier settings)."""
+    return _Checker(session, rig, ready_timeout_s).run()

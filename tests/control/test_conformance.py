@@ -1,0 +1,46 @@
+"""The conformance checks pass on the simulator and on the minimal fake rig, and fail loudly on
+a rig that is not there."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+from gctl.backend_process import BackendProcess
+from gctl.conformance import check_rig
+from gctl.protocol.transport import free_tcp_endpoint, open_session
+
+FAKE_RIG = Path(__file__).with_name("fake_rig.py")
+
+
+def test_simulator_conforms(backend: tuple[str, BackendProcess]) -> None:
+    endpoint, _ = backend
+    with open_session(connect=[endpoint]) as session:
+        results = check_rig(session, "sim")
+    failed = [r for r in results if not r.passed]
+    assert not failed, failed
+    assert len(results) == 13
+
+
+def test_fake_rig_conforms_and_a_missing_rig_does_not() -> None:
+    endpoint = free_tcp_endpoint()
+    rig = subprocess.Popen([sys.executable, str(FAKE_RIG), endpoint], stdout=subprocess.PIPE)
+    try:
+        assert rig.stdout is not None and rig.stdout.readline().strip() == b"ready"
+        base = [sys.executable, "-m", "gctl", "backend", "check", "--connect", endpoint]
+        done = subprocess.run(base, capture_output=True, text=True, timeout=60)
+        missing = subprocess.run(
+            [*base, "--rig", "other", "--timeout", "0.5"],
+            capture_output=True,
+            text=True,
+            timeout=60,
+        )
+    finally:
+        rig.terminate()
+        rig.wait(timeout=10)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "conforms" in done.stdout
+    assert "warn [should] state published" in done.stdout  # the fake does not publish states
+    assert missing.returncode == 1
+    assert "FAIL [must  ] devices served" in missing.stdout
