@@ -22,6 +22,7 @@ symmetry makes the direction irrelevant).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +32,7 @@ from analysis.model.paper_tables import TABLE2_GRID, TABLE3_GRID, Grid
 from gctl.config.schema import Clouds
 
 Array = NDArray[np.float64]
+Sampling = Literal["plain", "matched"]
 UNIT_SI = {"mm": 1e-3, "mm/s": 1e-3}
 
 # Which Clouds fields each named parameter moves (dotted paths into Clouds).
@@ -130,6 +132,25 @@ def signal_phase_rad(model: ApparatusModel) -> float:
     )
 
 
+def standard_normals(rng: np.random.Generator, n: int, sampling: Sampling = "plain") -> Array:
+    """Standard normals of shape (6, n) for one cloud.
+
+    "plain": independent draws. "matched": n/2 draws h whitened to w = L^-1 h with
+    L L^T = h h^T / (n/2) (Cholesky), then the antithetic pairs [w, -w]: the sample mean is 0
+    and the sample covariance the identity exactly, all odd moments vanish. Phases are smooth,
+    mostly quadratic functions of the normals, so this removes most of the sampling noise of
+    a run (a variance-reduction scheme; the atoms are no longer independent, so the per-atom
+    standard error overstates the noise: use the spread over seeds).
+    """
+    if sampling == "plain":
+        return rng.standard_normal((6, n))
+    if n % 2 or n < 12:
+        raise ValueError(f"matched sampling needs an even number of atoms >= 12 (got {n})")
+    h = rng.standard_normal((6, n // 2))
+    w = np.linalg.solve(np.linalg.cholesky(h @ h.T / h.shape[1]), h)
+    return np.concatenate([w, -w], axis=1)
+
+
 @dataclass(frozen=True)
 class CloudPhases:
     """Per-atom phases of one cloud (rad), shape (N,)."""
@@ -189,13 +210,15 @@ def run(
     n_atoms: int | None = None,
     magnetic: bool = False,
     delta_nu0_hz: float | None = None,
+    sampling: Sampling = "plain",
 ) -> RunResult:
-    """One run: both clouds drawn from ``rng`` (n_atoms per cloud, default the config's)."""
+    """One run: both clouds drawn from ``rng`` (n_atoms per cloud, default the config's); the
+    standard errors assume plain sampling."""
     clouds = clouds or model.cfg.clouds
     n = n_atoms if n_atoms is not None else clouds.n_atoms
     nu0 = reference_detuning_hz(model) if delta_nu0_hz is None else delta_nu0_hz
-    up = cloud_phases(model, "upper", rng.standard_normal((6, n)), clouds, nu0, magnetic)
-    dw = cloud_phases(model, "lower", rng.standard_normal((6, n)), clouds, nu0, magnetic)
+    up = cloud_phases(model, "upper", standard_normals(rng, n, sampling), clouds, nu0, magnetic)
+    dw = cloud_phases(model, "lower", standard_normals(rng, n, sampling), clouds, nu0, magnetic)
     phi_r, se = _difference(residual_per_atom(up, offsets_rel), residual_per_atom(dw, offsets_rel))
     phi_b = se_b = None
     if up.magnetic_rad is not None and dw.magnetic_rad is not None:

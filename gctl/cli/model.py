@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from gctl.cli import model_studies
 from gctl.cli.common import (
     add_config_options,
     add_json_option,
@@ -28,6 +29,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     add_config_options(phase)
     add_json_option(phase)
     phase.set_defaults(func=cmd_phase)
+
+    model_studies.register(msub)  # optimize, tables, paper-report (issue #3)
 
 
 def cmd_show_config(args: argparse.Namespace) -> int:

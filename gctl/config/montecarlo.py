@@ -9,7 +9,9 @@ to be replaced by measured errors.
 
 from __future__ import annotations
 
-from pydantic import Field
+from typing import Literal
+
+from pydantic import Field, model_validator
 
 from gctl.config.schema import Strict
 
@@ -43,13 +45,28 @@ class MonteCarloSettings(Strict):
     """How a sensitivity study is run."""
 
     n_atoms: int = Field(1000, ge=2, le=1_000_000, description="atoms per cloud (paper: 1000)")
-    seed: int = Field(0, ge=0, description="seed of the standard normals and the bootstrap")
+    seed: int = Field(0, ge=0, description="seed of the first set of standard normals")
+    sampling: Literal["plain", "matched"] = Field(
+        "matched",
+        description="plain: independent normals; matched: antithetic, moment-matched normals "
+        "(analysis.model.montecarlo.standard_normals)",
+    )
+    n_seeds: int = Field(
+        4,
+        ge=2,
+        le=100,
+        description="independent repetitions (seeds seed, seed+1, ...): their spread is the "
+        "resolution of every figure; the figures themselves are those of the first seed",
+    )
     offsets_rel: tuple[float, ...] = Field(
         (0.001, 0.005, 0.01),
         min_length=1,
         description="relative offsets of the compensation detuning from Delta nu_0 (paper)",
     )
-    n_bootstrap: int = Field(
-        200, ge=10, le=10_000, description="bootstrap replicates (over atoms) for resolutions"
-    )
     errors: ParameterErrors = ParameterErrors()
+
+    @model_validator(mode="after")
+    def _check(self) -> MonteCarloSettings:
+        if self.sampling == "matched" and (self.n_atoms % 2 or self.n_atoms < 12):
+            raise ValueError(f"matched sampling needs an even n_atoms >= 12 (got {self.n_atoms})")
+        return self

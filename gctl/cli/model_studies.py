@@ -1,0 +1,174 @@
+"""`gctl model optimize | tables | paper-report`: the paper's optimizations and Monte Carlo.
+
+Registered by gctl.cli.model (``register(msub)``); heavy imports happen inside the commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+from typing import Any
+
+from pydantic import ValidationError
+
+from gctl.cli.common import (
+    UserError,
+    add_config_options,
+    add_json_option,
+    apparatus_from_args,
+    print_json,
+)
+
+
+def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    opt = msub.add_parser(
+        "optimize",
+        help="Table 1 (T, d, z0) and Table 4 (short coil) optimizers, with the paper's values",
+    )
+    add_config_options(opt)
+    add_json_option(opt)
+    opt.set_defaults(func=cmd_optimize)
+
+    tab = msub.add_parser(
+        "tables",
+        help="regenerate Tables 1, 4, 5 or 6, and 7 (CSV, Markdown, PNG) by Monte Carlo",
+    )
+    add_config_options(tab)
+    add_json_option(tab)
+    _add_mc_options(tab)
+    tab.add_argument("--out", type=Path, metavar="DIR", help="write the tables into DIR")
+    tab.add_argument(
+        "--z0",
+        choices=("config", "stationary"),
+        default="config",
+        help="run the Monte Carlo at the config's z0 (default) or at the stationary point of "
+        "dPhi/dz0 (the source mass moved, the clouds fixed in the coil frame)",
+    )
+    tab.set_defaults(func=cmd_tables)
+
+    rep = msub.add_parser(
+        "paper-report",
+        help="both presets at both z0: tables into DIR/tables and DIR/paper-comparison.md",
+    )
+    _add_mc_options(rep)
+    rep.add_argument("--out", type=Path, default=Path("docs"), metavar="DIR")
+    rep.set_defaults(func=cmd_paper_report)
+
+
+def _add_mc_options(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("Monte Carlo")
+    g.add_argument("--atoms", type=int, default=1000, help="atoms per cloud (default 1000)")
+    g.add_argument("--seed", type=int, default=0, help="seed of the draws (default 0)")
+    g.add_argument(
+        "--seeds", type=int, default=4, help="repetitions for the resolutions (default 4)"
+    )
+    g.add_argument(
+        "--sampling",
+        choices=("matched", "plain"),
+        default="matched",
+        help="moment-matched antithetic normals (default) or plain draws",
+    )
+
+
+def _settings(args: argparse.Namespace) -> Any:
+    from gctl.config.montecarlo import MonteCarloSettings
+
+    try:
+        return MonteCarloSettings(
+            n_atoms=args.atoms, seed=args.seed, n_seeds=args.seeds, sampling=args.sampling
+        )
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        raise UserError(f"--{first['loc'][0]}: {first['msg']}") from None
+
+
+def cmd_optimize(args: argparse.Namespace) -> int:
+    from analysis.model.paper_study import optimize
+
+    cfg = apparatus_from_args(args)
+    rows = optimize(cfg).rows(cfg)
+    if args.json:
+        print_json({"preset": cfg.name, **rows})
+        return 0
+    from analysis.model.table_files import markdown_table
+
+    for name, table in rows.items():
+        print(f"{name}:\n{markdown_table(table)}")
+    return 0
+
+
+def run_tables(
+    cfg: Any, settings: Any, z0: str, label: str, optimization: Any | None = None
+) -> Any:
+    """Optimizers (unless given), then the Monte Carlo at the config's or the stationary z0,
+    with progress bars on stderr."""
+    from tqdm import tqdm
+
+    from analysis.model.apparatus import ApparatusModel
+    from analysis.model.paper_study import (
+        PaperTables,
+        n_parameters,
+        optimize,
+        sensitivities,
+        with_z0,
+    )
+
+    if optimization is None:
+        with tqdm(total=1, desc=f"{label}: optimizers", file=sys.stderr, leave=False) as bar:
+            optimization = optimize(cfg)
+            bar.update(1)
+    if z0 == "stationary":
+        cfg = with_z0(cfg, optimization.design.z0_at_config.z0_m)
+    model = ApparatusModel(cfg)
+    with tqdm(total=n_parameters(model), desc=f"{label}: Monte Carlo", file=sys.stderr) as bar:
+        sens = sensitivities(model, settings, progress=bar.update)
+    return PaperTables(cfg, optimization, sens)
+
+
+def cmd_tables(args: argparse.Namespace) -> int:
+    from analysis.model.paper_study import write_tables
+
+    cfg = apparatus_from_args(args)
+    result = run_tables(cfg, _settings(args), args.z0, cfg.name)
+    paths = write_tables(result, args.out) if args.out is not None else []
+    if args.json:
+        print_json({**result.as_dict(), "files": [str(p) for p in paths]})
+        return 0
+    s = result.sensitivities.summary()
+    print(
+        f"{cfg.name}: z0 = {result.cfg.interferometer.z0_m * 1e3:.2f} mm, "
+        f"|Phi| = {s['phi_rad']:.6f} rad, {s['n_atoms_per_cloud']} atoms/cloud"
+    )
+    print(
+        "Phi_r standard error per run (urad): "
+        + ", ".join(f"{v:.2f}" for v in s["phi_r_standard_error_urad"])
+        + f"; max-min resolution (seeds, worst row): {s['max_min_resolution_worst_urad']:.3f}"
+        " urad"
+    )
+    if not paths:
+        from analysis.model.table_files import markdown_table
+
+        for name, rows in result.tables().items():
+            print(f"{name}:\n{markdown_table(rows)}")
+    for p in paths:
+        print(p)
+    return 0
+
+
+def cmd_paper_report(args: argparse.Namespace) -> int:
+    from analysis.model.paper_comparison import write_report
+    from gctl.config import load_apparatus
+
+    settings = _settings(args)
+    results = {}
+    for preset in ("config1", "config2"):
+        cfg = load_apparatus(preset)
+        first = run_tables(cfg, settings, "config", f"{preset} (config z0)")
+        results[(preset, "config")] = first
+        results[(preset, "stationary")] = run_tables(
+            cfg, settings, "stationary", f"{preset} (stationary z0)", first.optimization
+        )
+    for p in write_report(results, settings, args.out):
+        print(p)
+    return 0
