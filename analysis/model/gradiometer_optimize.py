@@ -82,8 +82,8 @@ def homogeneous_region(
     z_range_m: tuple[float, float] = (-1.0, 1.0),
     step_m: float = 1e-3,
 ) -> GradientRegion:
-    """Scan start points; for each, the longest run whose running mean keeps every point of the
-    run within tolerance (running max/min against the running mean)."""
+    """Scan start points; for each, the farthest end with every point of the interval within
+    tolerance of its mean (running max/min against the running mean); keep the longest."""
     z = np.arange(z_range_m[0], z_range_m[1] + 0.5 * step_m, step_m)
     gamma = gradient_s2(exact, z)
     best = (0, 0)
@@ -91,8 +91,8 @@ def homogeneous_region(
         g = gamma[i:]
         mean = np.cumsum(g) / np.arange(1, len(g) + 1)
         dev = np.maximum(np.maximum.accumulate(g) - mean, mean - np.minimum.accumulate(g))
-        bad = np.flatnonzero(dev > tolerance_rel * np.abs(mean))
-        j = (bad[0] if bad.size else len(g)) - 1
+        ok = np.flatnonzero(dev <= tolerance_rel * np.abs(mean))
+        j = int(ok[-1]) if ok.size else 0
         if j > best[1] - best[0]:
             best = (i, i + j)
     i, j = best

@@ -80,7 +80,8 @@ def _settings(args: argparse.Namespace) -> Any:
         )
     except ValidationError as exc:
         first = exc.errors()[0]
-        raise UserError(f"--{first['loc'][0]}: {first['msg']}") from None
+        where = f"{first['loc'][0]}: " if first["loc"] else ""
+        raise UserError(f"Monte Carlo settings: {where}{first['msg']}") from None
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
