@@ -39,7 +39,9 @@ def _sigma_vr(model: ApparatusModel) -> Parameter:
 def sigma_vr_by_expansion(
     cfg: ApparatusConfig, settings: MonteCarloSettings
 ) -> list[dict[str, Any]]:
-    """The sigma_vr row (first offset) under each expansion in VARIANTS."""
+    """The sigma_vr row (first offset) under each expansion in VARIANTS (2 seeds: the fast
+    forms cost ~1 s per 1000 atoms for configuration I)."""
+    settings = settings.model_copy(update={"n_seeds": 2})
     rows = []
     for label, numerics in VARIANTS.items():
         model = ApparatusModel(
