@@ -1,7 +1,8 @@
 """Sequencer side of the protocol: request/reply with timeouts, pipelined when wanted.
 
 Every command is a Zenoh query with a timeout; an error reply raises ``RequestError`` (carrying the
-device's ``ErrorReply``), a missing or late reply raises ``NoReplyError``. ``request`` returns a
+device's ``ErrorReply``), a missing or late reply raises ``NoReplyError``, a reply that does not
+validate raises ``BadReplyError``. ``request`` returns a
 ``Pending`` at once so that several shot triggers can be in flight.
 """
 
@@ -29,6 +30,10 @@ class NoReplyError(RuntimeError):
     """Nobody answered in time (device not running, hung, or unreachable)."""
 
 
+class BadReplyError(RuntimeError):
+    """The device answered with a message that does not validate."""
+
+
 class RequestError(RuntimeError):
     """The device refused the command; ``error`` is its ErrorReply."""
 
@@ -53,7 +58,11 @@ class Pending(Generic[M]):
         except zenoh.ZError:
             raise NoReplyError(f"{self._device}: no device answered") from None
         if reply.ok is not None:
-            return self._reply_type.model_validate_json(reply.ok.payload.to_bytes())
+            try:
+                return self._reply_type.model_validate_json(reply.ok.payload.to_bytes())
+            except ValidationError as exc:
+                name = self._reply_type.__name__
+                raise BadReplyError(f"{self._device}: invalid {name} reply: {exc}") from None
         assert reply.err is not None
         text = reply.err.payload.to_bytes()
         try:

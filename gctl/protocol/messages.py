@@ -63,7 +63,7 @@ class ShotResult(Message):
     """One shot: both interferometers' normalized outputs and the state it was taken with."""
 
     shot_id: int = Field(ge=0)
-    timestamp_s: Finite = Field(description="instrument time of the shot, Unix epoch")
+    timestamp_s: Finite = Field(ge=0, le=1e11, description="instrument time, Unix epoch")
     p_upper: Finite = Field(description="upper interferometer normalized output (population)")
     p_lower: Finite = Field(description="lower interferometer normalized output (population)")
     n_atoms_upper: Finite = Field(ge=0, description="detected atoms, upper cloud")

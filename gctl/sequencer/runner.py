@@ -26,7 +26,7 @@ from gctl import records
 from gctl.config.schema import ApparatusConfig
 from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
 from gctl.protocol.apparatus import coil_settings
-from gctl.protocol.client import NoReplyError, Pending, RequestError, RigClient
+from gctl.protocol.client import BadReplyError, NoReplyError, Pending, RequestError, RigClient
 from gctl.protocol.keys import Device, node_wildcard, state_wildcard
 from gctl.protocol.messages import (
     CoilSettings,
@@ -142,7 +142,7 @@ class Sequencer:
         )
         try:
             self._execute(outcome)
-        except (FaultError, RequestError, NoReplyError, FitError) as exc:
+        except (FaultError, RequestError, BadReplyError, NoReplyError, FitError) as exc:
             outcome.status, outcome.message = "fault", str(exc)
             self._event("fault", str(exc))
         except _StoppedError:

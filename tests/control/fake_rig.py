@@ -13,6 +13,7 @@ import random
 import signal
 import sys
 import threading
+import time
 
 import zenoh
 
@@ -94,7 +95,7 @@ def shot(query):
     result = {
         "schema_version": 1,
         "shot_id": trigger["shot_id"],
-        "timestamp_s": 1.7e9 + trigger["shot_id"],
+        "timestamp_s": time.time(),
         "p_upper": 0.5 + 0.2 * math.cos(common + phi) + rng.gauss(0.0, 1e-3),
         "p_lower": 0.5 + 0.2 * math.cos(common) + rng.gauss(0.0, 1e-3),
         "n_atoms_upper": 1e6,

@@ -6,11 +6,12 @@ import json
 import threading
 
 import pytest
+import zenoh
 from pydantic import ValidationError
 
 from gctl.limits import CoilLimits, LimitError, RamanLimits, Range, SourceMassLimits
 from gctl.protocol import keys
-from gctl.protocol.client import NoReplyError, RequestError, RigClient
+from gctl.protocol.client import BadReplyError, NoReplyError, RequestError, RigClient
 from gctl.protocol.messages import (
     CoilSettings,
     ErrorReply,
@@ -177,3 +178,16 @@ def test_limits_models_defaults() -> None:
                 pulse_enabled=True,
             )
         )
+
+
+def test_invalid_reply_is_a_bad_reply() -> None:
+    def junk(query: zenoh.Query) -> None:
+        query.reply(query.key_expr, '{"schema_version": 1, "shot_id": -1}')
+
+    with open_session() as session:
+        queryable = session.declare_queryable(keys.cmd_key("j", "shot"), junk)
+        rig = RigClient(session, "j")
+        rig.wait_ready(["shot"], timeout_s=5)
+        with pytest.raises(BadReplyError, match="invalid ShotResult reply"):
+            rig.command("shot", ShotTrigger(shot_id=1), ShotResult)
+        del queryable
