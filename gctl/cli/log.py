@@ -15,6 +15,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     info.add_argument("path", metavar="LOG.mcap")
     add_json_option(info)
     info.set_defaults(func=run_info)
+    rec = sub.add_parser(
+        "recover", help="rewrite the readable part of a killed writer's log as a finished file"
+    )
+    rec.add_argument("src", metavar="IN.mcap")
+    rec.add_argument("dst", metavar="OUT.mcap")
+    rec.set_defaults(func=run_recover)
 
 
 def run_info(args: argparse.Namespace) -> int:
@@ -46,4 +52,17 @@ def run_info(args: argparse.Namespace) -> int:
         )
     else:
         print("\n".join(log.summary_lines()))
+    return 0
+
+
+def run_recover(args: argparse.Namespace) -> int:
+    from gctl.logrepair import recover
+
+    src, dst = Path(args.src), Path(args.dst)
+    if not src.is_file():
+        raise UserError(f"no such log file: {src}")
+    if dst.resolve() == src.resolve():
+        raise UserError("OUT must differ from IN")
+    copied, stopped = recover(src, dst)
+    print(f"{dst}: {copied} messages" + (f" (reading stopped at: {stopped})" if stopped else ""))
     return 0

@@ -10,7 +10,9 @@ import textwrap
 import time
 from pathlib import Path
 
-from mcap.reader import make_reader
+import pytest
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
 
 from gctl import records
 from gctl.logfile import SHOT_COLUMNS, read_log
@@ -164,3 +166,22 @@ def test_killed_writer_is_recovered(tmp_path: Path) -> None:
     )
     assert info.returncode == 0
     assert f"recovered {log.n_shots} shots" in info.stdout
+    # The reference reader of NOTES-zenoh-mcap.md sees the same shots.
+    with path.open("rb") as f:
+        n_ref = 0
+        with pytest.raises((McapError, EOFError, ValueError)):
+            for _s, channel, _m in NonSeekingReader(f).iter_messages(log_time_order=False):
+                n_ref += channel.topic == "/shots"
+    assert n_ref == log.n_shots
+    fixed = tmp_path / "fixed.mcap"
+    done = subprocess.run(
+        [sys.executable, "-m", "gctl", "log", "recover", str(path), str(fixed)],
+        capture_output=True,
+        text=True,
+    )
+    assert done.returncode == 0 and f"{log.n_shots} messages" in done.stdout
+    with fixed.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.statistics.message_count == log.n_shots
+    assert not read_log(fixed).truncated
