@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+from analysis.ellipse import fit_ellipse
 from gctl.logfile import read_log
 
 GCTL = str(Path(__file__).resolve().parents[2] / ".venv" / "bin" / "gctl")
@@ -34,9 +35,12 @@ def write_plan(tmp_path: Path, text: str = PLAN) -> Path:
 
 
 def test_campaign_prints_g_and_recovers_a_changed_truth(tmp_path: Path) -> None:
+    """True G 1 % above nominal, under a strong linear phase drift (0.3 rad over the run) that
+    only the FCCF alternation removes."""
     out = tmp_path / "log.mcap"
     argv = [GCTL, "campaign", "run", str(write_plan(tmp_path)), "--shots", "1600"]
     argv += ["--out", str(out), "--truth-set", f"constants.G_m3_kg_s2={G_TRUE!r}", *FAST_SIM]
+    argv += ["--sim-set", "drift.rate_rad_per_h=0.3"]
     done = subprocess.run(argv, capture_output=True, text=True, timeout=120)
     assert done.returncode == 0, done.stderr
     assert "plan: 2500 shots in 22 blocks" in done.stderr
@@ -53,6 +57,13 @@ def test_campaign_prints_g_and_recovers_a_changed_truth(tmp_path: Path) -> None:
     assert log.run_start is not None and log.run_start.plan["measurement"]["total_shots"] == 1600
     assert {b.kind for b in log.blocks} == {"scan", "measure"}
     assert len(log.scans) == 2
+    far = [b.index for b in log.blocks if b.kind == "measure" and b.position == "far"]
+    first, last = (log.shots["block"] == i for i in (far[0], far[-1]))
+    phi = [
+        fit_ellipse(log.shots["p_lower"][sel], log.shots["p_upper"][sel]).phi_rad
+        for sel in (first, last)
+    ]
+    assert phi[1] - phi[0] > 0.15  # the drift is there
 
 
 def test_plan_outside_the_limits_is_refused_before_running(tmp_path: Path) -> None:

@@ -3,11 +3,13 @@ the phases, drifts, and seeding."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 
 from analysis.ellipse import fit_ellipse
-from gctl.config.loader import load_apparatus
+from gctl.config.loader import ConfigError, load_apparatus
 from gctl.protocol.messages import RamanSettings, ShotTrigger, SourceMassSettings
 from sim_backend.config import load_simulator_config
 from sim_backend.instrument import Instrument
@@ -72,3 +74,14 @@ def test_same_seed_same_shots() -> None:
         db, zb, cb = b.next_shot()
         assert np.array_equal(da, db) and np.array_equal(za, zb) and ca == cb
     assert not np.array_equal(a.next_shot()[1], c.next_shot()[1])
+
+
+def test_simulator_config_from_toml(tmp_path: Path) -> None:
+    path = tmp_path / "sim.toml"
+    path.write_text("[detection]\nnoise_std = 1e-3\n[drift]\nrate_rad_per_h = 0.01\n")
+    sim = load_simulator_config(path, ["clock.cycle_time_s=2.0"])
+    assert (sim.detection.noise_std, sim.drift.rate_rad_per_h) == (1e-3, 0.01)
+    assert sim.clock.cycle_time_s == 2.0
+    path.write_text("[detection]\ncontrast_upper = 1.5\nnoisy = 1\n")
+    with pytest.raises(ConfigError, match=r"contrast_upper = 1\.5.*detection\.noisy: unknown"):
+        load_simulator_config(path)
