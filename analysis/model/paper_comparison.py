@@ -154,8 +154,8 @@ def _findings(results: Results, settings: MonteCarloSettings) -> str:
         vr_c = _row(c.tables()[f"table{n}"], "sigma_vr")
         summ, summ_c = s.sensitivities.summary(), c.sensitivities.summary()
         out.append(
-            f"- {NAMES[preset]}: sigma_vr slope {vr['slope_urad_per_unit']:+.2f} ± "
-            f"{vr['slope_se_urad_per_unit']:.2f} urad/(mm/s) at the stationary z0 "
+            f"- {NAMES[preset]}: sigma_vr slope {vr['slope_urad_per_unit']:+.3f} ± "
+            f"{vr['slope_se_urad_per_unit']:.1g} urad/(mm/s) at the stationary z0 "
             f"({vr_c['slope_urad_per_unit']:+.1f} at Table 1's z0); paper "
             f"{paper.SIGMA_VR_SLOPE_URAD_PER_MM_S[preset]:g}. G error for 3 mm/s: "
             f"{vr['g_error_ppm']:.1f}e-6 (paper {paper.SIGMA_VR_G_ERROR_PPM[preset]:g}e-6). "
@@ -164,8 +164,9 @@ def _findings(results: Results, settings: MonteCarloSettings) -> str:
             f"{summ_c['phi_r_standard_error_urad'][0]:.0f} urad at Table 1's z0 (paper "
             f"{paper.STANDARD_ERROR_RAD[preset] * 1e6:g} urad). Max-minus-min resolution "
             f"(common random numbers, spread over seeds): median "
-            f"{summ['max_min_resolution_median_urad']:.2f} urad, worst row "
-            f"{summ['max_min_resolution_worst_urad']:.2f} urad."
+            f"{summ['max_min_resolution_median_urad']:.2g} urad, worst row "
+            f"{summ['max_min_resolution_worst_urad']:.2g} urad (with `--sampling plain` the sigma "
+            f"rows resolve to 1-3 urad at 1000 atoms, the paper's figure)."
         )
     return "\n".join(out)
 
@@ -243,10 +244,12 @@ Configuration II (Table 3 grid):
   (see Table 1), so Phi_r follows z_up at ~2 mrad/mm; at the stationary z0 it drops to the
   gradient-curvature and offset terms.
 {_ranking_lines(results)}
-- **Standard errors.** The paper's 2-3 urad per run needs per-atom phase spreads of ~0.1 mrad;
-  ours are larger at 1 % offset because the uncompensated 1 % of the gradient acts on the
-  3 mm cloud heights. Common random numbers make the max-minus-min resolution much finer than
-  the per-run standard error.
+- **Standard errors.** The per-run standard errors in the findings use the independent-atom
+  formula (the paper's "simulation standard error"). At the stationary z0 they are a few times
+  the paper's 1.5-3 urad and grow with the offset, since the uncompensated part of the
+  gradient acts on the 3 mm cloud heights; at Table 1's z0 they are ~0.2 mrad because there
+  the clouds see different gradients. The max-minus-min resolution (common random numbers,
+  moment matching, spread over seeds) is far finer than the per-run standard error.
 
 ## Expansion order and the sigma_vr slope
 
@@ -263,10 +266,16 @@ sum to < 10 nrad at the probe atoms. The sigma_vr row under each expansion (same
 
 {_phi_b_table(results)}
 Phi_B per atom is the second-order Zeeman phase in the bias and short-coil fields. Its
-dependence on sigma_vr and v_z comes from the short coil's radial and axial field curvature
-across the cloud and depends on the assumed coil radii (short coil 31 mm): treat these rows
-as model-dependent. The paper's claim "always within 1e-4 G" holds in our model only for the
-rows below 100 in the table above.
+dependence on sigma_vr, sigma_r and v_z comes from the short coil's field curvature across the
+cloud (Phi_B grows ~ 9 rad/m^2 x r^2 at the pulse) and depends on the assumed coil radii (short
+coil 31 mm, docs/magnetic.md): treat these rows as model-dependent. The model has no tube
+aperture: an atom in the far tail of the 26 mm/s distribution (4-5 sigma) reaches the short
+coil's winding during the pulse and its Phi_B is off by ~0.6 rad, which at a few hundred atoms
+per cloud can dominate a run; the spread over seeds shows it as a large resolution. The paper's
+claim "always within 1e-4 G" holds in our model only for the rows below 100 above. The paper's
+Table 7 values (21-111e-6 G) are of the order of its own standard error
+({paper.PHI_B_STANDARD_ERROR_PPM:g}e-6 G), so most of them are likely sampling noise ("no clear
+trend"); with common random numbers ours are resolved to well below 1e-6 G and do show trends.
 """
 
 
