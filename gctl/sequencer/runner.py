@@ -165,7 +165,8 @@ class Sequencer:
             if self._stop.is_set():
                 return
             if spec.kind == "scan":
-                detuning = self.predictions.delta_nu0_hz(spec.position) + spec.offset_hz
+                dnu0 = self.predictions.delta_nu0_hz(spec.position, spec.k_sign)
+                detuning = dnu0 + spec.offset_hz
             else:
                 fit = outcome.scans.get(spec.position)
                 dnu0 = fit.delta_nu0_hz if fit else self.predictions.delta_nu0_hz(spec.position)
