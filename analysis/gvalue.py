@@ -85,7 +85,7 @@ class CampaignModel:
     def __init__(self, cfg: ApparatusConfig, settings: AnalysisSettings) -> None:
         self.cfg = cfg
         self.settings = settings
-        self._models: dict[int, ApparatusModel] = {}
+        self._base = ApparatusModel(cfg)
         rng = np.random.default_rng(settings.seed)
         n = max(settings.model_atoms, settings.budget_atoms) // 2
         self._half = {c: rng.standard_normal((6, n)) for c in ("upper", "lower")}
@@ -96,10 +96,7 @@ class CampaignModel:
         return np.concatenate([xi, -xi], axis=1)
 
     def model(self, k_sign: int) -> ApparatusModel:
-        if k_sign not in self._models:
-            i = self.cfg.interferometer.model_copy(update={"k_sign": k_sign})
-            self._models[k_sign] = ApparatusModel(self.cfg.model_copy(update={"interferometer": i}))
-        return self._models[k_sign]
+        return self._base.for_k_sign(k_sign)
 
     def _mean(
         self,

@@ -1,9 +1,9 @@
 """Cloud-averaged interferometer phases of the simulated instrument, from the physics model.
 
 A cloud's phase is gravity (source mass + Earth gradient) + compensation + magnetic, averaged
-over its atoms (analysis.model.apparatus). k_eff reversal: one ApparatusModel per k_sign, built
-from the truth config with ``interferometer.k_sign`` replaced, so the recoil direction of the
-trajectories is right too (gravity and compensation flip sign, the magnetic phase does not).
+over its atoms (analysis.model.apparatus). k_eff reversal: ApparatusModel.for_k_sign, so the
+recoil direction of the trajectories is right too (gravity and compensation flip sign, the
+magnetic phase does not).
 
 Shot-to-shot jitter enters through the model: ``delta`` holds 16 cloud parameters, the barycentre
 offsets of the upper (0-5) and lower (6-11) cloud in the order OFFSETS, then the relative changes
@@ -79,14 +79,10 @@ class Physics:
 
     def __init__(self, truth: ApparatusConfig) -> None:
         self.truth = truth
-        self._models: dict[int, ApparatusModel] = {}
+        self._base = ApparatusModel(truth)
 
     def model(self, k_sign: int) -> ApparatusModel:
-        if k_sign not in self._models:
-            i = self.truth.interferometer.model_copy(update={"k_sign": k_sign})
-            cfg = self.truth.model_copy(update={"interferometer": i})
-            self._models[k_sign] = ApparatusModel(cfg)
-        return self._models[k_sign]
+        return self._base.for_k_sign(k_sign)
 
     def warm_up(self, k_sign: int = 1) -> None:
         """Build the model and its source fields now rather than at the first shot."""

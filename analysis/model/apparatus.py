@@ -61,6 +61,18 @@ class ApparatusModel:
         self.v_rec_m_s = self.timing.v_rec_m_s
         self.quadrature = Quadrature.mach_zehnder(i.T_s, i.quadrature_nodes)
         self._sources: dict[str, GravitySource | None] = {}
+        self._k_models: dict[int, ApparatusModel] = {cfg.interferometer.k_sign: self}
+
+    def for_k_sign(self, k_sign: int) -> ApparatusModel:
+        """The same apparatus with k_eff along ``k_sign`` (cached). The recoil direction changes
+        the trajectories; the source-mass fields are shared, since they do not depend on k."""
+        if k_sign not in self._k_models:
+            i = self.cfg.interferometer.model_copy(update={"k_sign": k_sign})
+            other = ApparatusModel(self.cfg.model_copy(update={"interferometer": i}))
+            other._sources = self._sources
+            other._k_models = self._k_models
+            self._k_models[k_sign] = other
+        return self._k_models[k_sign]
 
     # ----------------------------------------------------------------- clouds
     def start_height_m(self, cloud: Cloud) -> float:

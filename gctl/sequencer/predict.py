@@ -26,21 +26,19 @@ class Predictions:
         self.cfg = cfg
         self.n_atoms = n_atoms
         self._seed = seed
-        self._models: dict[int, ApparatusModel] = {}
+        self._base = ApparatusModel(cfg)
         self._atoms: dict[int, tuple[Atoms, Atoms]] = {}
         self._cache: dict[tuple[object, ...], float] = {}
 
     def model(self, k_sign: int) -> ApparatusModel:
-        if k_sign not in self._models:
-            i = self.cfg.interferometer.model_copy(update={"k_sign": k_sign})
-            self._models[k_sign] = ApparatusModel(self.cfg.model_copy(update={"interferometer": i}))
+        m = self._base.for_k_sign(k_sign)
+        if k_sign not in self._atoms:
             rng = np.random.default_rng(self._seed)
-            m = self._models[k_sign]
             self._atoms[k_sign] = (
                 m.sample_atoms("upper", rng, self.n_atoms),
                 m.sample_atoms("lower", rng, self.n_atoms),
             )
-        return self._models[k_sign]
+        return m
 
     def _gradiometer(
         self, key: tuple[object, ...], k_sign: int, term: Callable[[ApparatusModel, Atoms], object]

@@ -180,3 +180,15 @@ def test_far_position(cfg1: ApparatusConfig, model1: ApparatusModel) -> None:
     far = lifted.gradiometer_source_phase_rad("far")
     close = model1.gradiometer_source_phase_rad("close")
     assert 0 < abs(far) < 0.1 * abs(close)
+
+
+def test_k_reversal_shares_the_field_and_flips_the_phase(model1: ApparatusModel) -> None:
+    """k -> -k flips the source phase; the recoil now goes down, which changes it at the
+    v_rec / v0 ~ 1 % level (and the gradient term by v_rec T / d ~ 2 %), not more."""
+    down = model1.for_k_sign(-1)
+    assert down.source("close") is model1.source("close")
+    assert down.for_k_sign(1) is model1
+    up_phi = model1.gradiometer_source_phase_rad("close")
+    down_phi = down.gradiometer_source_phase_rad("close")
+    assert down_phi == pytest.approx(-up_phi, rel=0.05)
+    assert down_phi != pytest.approx(-up_phi, rel=1e-4)
