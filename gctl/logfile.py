@@ -52,16 +52,20 @@ SHOT_COLUMNS: dict[str, type[np.generic]] = {
 @dataclass(frozen=True)
 class CampaignLog:
     """A campaign log in memory. ``shots`` holds one array per ShotResult field (in shot order)
-    plus ``block`` (index of the Block the shot belongs to, -1 if none)."""
+    plus ``block`` (index of the Block the shot belongs to, -1 if none). ``blocks`` has one
+    entry per block index (its first record); ``segments`` every Block record: a block that was
+    interrupted and resumed goes on in a new segment (same index, fresh shot ids)."""
 
     path: Path
     run_start: records.RunStart | None
     run_stop: records.RunStop | None
     shots: Columns
     blocks: list[records.Block] = field(default_factory=list)
+    segments: list[records.Block] = field(default_factory=list)
     scans: list[records.ScanFit] = field(default_factory=list)
     events: list[records.Event] = field(default_factory=list)
     errors: list[records.CommandError] = field(default_factory=list)
+    transitions: list[records.Transition] = field(default_factory=list)
     truncated: bool = False
     truncation_message: str = ""
 
@@ -86,14 +90,28 @@ class CampaignLog:
         return lines
 
 
-def _columns(rows: list[dict[str, Any]]) -> Columns:
+class LogError(ValueError):
+    """A file that is not a readable gctl campaign log (the message says why)."""
+
+
+def _columns(rows: list[Any]) -> Columns:
     """One array per shot field, dtype from the ShotResult annotations."""
+    if not all(isinstance(r, dict) for r in rows):
+        raise LogError("a /shots message is not a JSON object")
     bad = [r.get("schema_version") for r in rows if r.get("schema_version") != SCHEMA_VERSION]
     if bad:
-        raise ValueError(f"{len(bad)} shots with unknown schema_version {bad[0]!r}")
-    return {
-        name: np.array([r[name] for r in rows], dtype=dtype) for name, dtype in SHOT_COLUMNS.items()
-    }
+        raise LogError(f"{len(bad)} shots with unknown schema_version {bad[0]!r}")
+    for name in SHOT_COLUMNS:
+        missing = sum(name not in r for r in rows)
+        if missing:
+            raise LogError(f"{missing} shots without the field {name!r}")
+    try:
+        return {
+            name: np.array([r[name] for r in rows], dtype=dtype)
+            for name, dtype in SHOT_COLUMNS.items()
+        }
+    except (TypeError, ValueError) as exc:
+        raise LogError(f"a /shots field has the wrong type: {exc}") from None
 
 
 def _block_column(shot_id: NDArray[np.int64], blocks: list[records.Block]) -> NDArray[np.int64]:
@@ -115,6 +133,7 @@ _MODELS: dict[str, type[records.Message]] = {
     records.SCAN: records.ScanFit,
     records.EVENTS: records.Event,
     records.ERRORS: records.CommandError,
+    records.RUN_STATE: records.Transition,
 }
 
 
@@ -166,11 +185,19 @@ def _records(data: bytes, topics: dict[int, str]) -> Iterator[tuple[str, bytes]]
             topics[channel_id] = data[body + 8 : body + 8 + topic_len].decode()
 
 
+def check_magic(f: BinaryIO) -> None:
+    """LogError unless ``f`` starts with the MCAP magic (an empty file is named as such)."""
+    head = f.read(len(_MAGIC))
+    if not head:
+        raise LogError("empty file (zero length), not an MCAP log")
+    if head != _MAGIC:
+        raise LogError("not an MCAP file (bad magic)")
+
+
 def _iter_log(f: BinaryIO) -> Iterator[tuple[str, bytes]]:
     """Messages in file order up to the data end (the summary repeats what came before).
     Parsed directly: mcap's record objects cost ~15 us per message and index entry."""
-    if f.read(len(_MAGIC)) != _MAGIC:
-        raise McapError("not an MCAP file (bad magic)")
+    check_magic(f)
     topics: dict[int, str] = {}
     while True:
         head = f.read(_RECORD_HEADER.size)
@@ -200,6 +227,8 @@ def read_log(path: Path | str) -> CampaignLog:
     stop: records.RunStop | None = None
     truncated, message = False, ""
     with path.open("rb") as f:
+        check_magic(f)
+        f.seek(0)
         try:
             for topic, data in _iter_log(f):
                 if topic == records.SHOTS:
@@ -210,21 +239,33 @@ def read_log(path: Path | str) -> CampaignLog:
                     start = records.RunStart.model_validate_json(data)
                 elif topic == records.RUN_STOP:
                     stop = records.RunStop.model_validate_json(data)
-        except (McapError, EOFError, ValueError, struct.error) as exc:
+        except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
             truncated, message = True, f"{type(exc).__name__}: {exc}"
-    rows = pydantic_core.from_json(b"[" + b",".join(shot_payloads) + b"]", cache_strings="keys")
+    if start is None and not shot_payloads:
+        why = f" ({message})" if truncated else ""
+        raise LogError(f"not a gctl campaign log: no /run/start record and no shots{why}")
+    try:
+        rows = pydantic_core.from_json(b"[" + b",".join(shot_payloads) + b"]", cache_strings="keys")
+    except ValueError as exc:
+        raise LogError(f"a /shots message is not valid JSON: {exc}") from None
     shots = _columns(rows)
-    blocks = lists[records.BLOCKS]
-    shots["block"] = _block_column(shots["shot_id"], blocks)
+    segments = lists[records.BLOCKS]
+    shots["block"] = _block_column(shots["shot_id"], segments)
+    first: dict[int, records.Block] = {}
+    for b in segments:
+        first.setdefault(b.index, b)
+    blocks = list(first.values())
     return CampaignLog(
         path=path,
         run_start=start,
         run_stop=stop,
         shots=shots,
         blocks=blocks,
+        segments=segments,
         scans=lists[records.SCAN],
         events=lists[records.EVENTS],
         errors=lists[records.ERRORS],
+        transitions=lists[records.RUN_STATE],
         truncated=truncated,
         truncation_message=message,
     )

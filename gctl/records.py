@@ -1,9 +1,10 @@
 """What a campaign log (MCAP) holds besides the wire messages: run start/stop, blocks, scan fits,
 events and refused commands. Topic names are fixed here; gctl.logfile reads them back.
 
-Topics: /run/start, /run/stop, /shots (ShotResult), /blocks, /scan, /events, /errors, and per
-device /<device>/cmd (the command sent), /<device>/ack (the settings applied, from the reply),
-/<device>/state (the device's own state publication).
+Topics: /run/start, /run/state (run state transitions), /run/stop, /shots (ShotResult),
+/blocks, /scan, /events, /errors, and per device /<device>/cmd (the command sent),
+/<device>/ack (the settings applied, from the reply), /<device>/state (the device's own state
+publication).
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ BLOCKS = "/blocks"
 SCAN = "/scan"
 EVENTS = "/events"
 ERRORS = "/errors"
+RUN_STATE = "/run/state"
 
 
 def device_topic(device: Device, kind: Literal["cmd", "ack", "state"]) -> str:
@@ -90,6 +92,15 @@ EventKind = Literal["pause", "resume", "fault", "interrupt", "info"]
 class Event(Message):
     kind: EventKind
     message: str
+    t_unix_s: Finite
+
+
+class Transition(Message):
+    """A change of the sequencer's run state (gctl.sequencer.states)."""
+
+    old: str
+    new: str
+    reason: str
     t_unix_s: Finite
 
 

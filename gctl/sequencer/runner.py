@@ -2,11 +2,16 @@
 
 ``prepare()`` waits for the devices, fetches their limits and checks the whole plan (nothing is
 commanded yet); ``run(recorder)`` executes it and logs every command, acknowledgement, device
-state, block, scan fit, shot and event. Shot triggers are pipelined within a block (``window``
-in flight); settings change only between blocks, after the block's shots are all back. A set
-``stop`` event ends the run after the shots in flight (status "interrupted"). An unanswered
-command or a lost node pauses the run until the rig answers again (``resume_timeout_s``), then
-the block is run again; a refused command, a rig gone for longer, or a failed scan fit ends the
+state, block, scan fit, shot, event and run-state transition (gctl.sequencer.states). Shot
+triggers are pipelined within a block (``window`` in flight); settings change only between
+blocks, after the block's shots are all back.
+
+Pause (operator: ``request_pause``; or the rig stops answering or loses its liveliness token) and
+stop (the ``stop`` event) act at shot boundaries: no new trigger, the shots in flight are
+collected. On resume every setting is commanded again (a restarted driver holds defaults) and the
+block goes on with the shots it still lacks, under fresh shot ids: every planned shot ends up in
+the log exactly once (gctl.sequencer.work). A trigger that got no reply is logged on /errors.
+A refused command, a rig gone for longer than ``resume_timeout_s``, or a failed scan fit ends the
 run with status "fault".
 """
 
@@ -18,13 +23,13 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import numpy as np
 import zenoh
 from pydantic import ValidationError
 
 from gctl import records
 from gctl.config.schema import ApparatusConfig
 from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
+from gctl.logfile import CampaignLog
 from gctl.protocol.apparatus import coil_settings
 from gctl.protocol.client import BadReplyError, NoReplyError, Pending, RequestError, RigClient
 from gctl.protocol.keys import Device, node_wildcard, state_wildcard
@@ -43,6 +48,8 @@ from gctl.sequencer.estimate import BlockPhase, GEstimate, block_phases, combine
 from gctl.sequencer.plan import CampaignPlan
 from gctl.sequencer.predict import Predictions
 from gctl.sequencer.scan import FitError, Phase, ellipse_phase, fit_scan
+from gctl.sequencer.states import RunState, RunStateMachine
+from gctl.sequencer.work import BlockData, LoggedWork, todo
 
 STATE_MODELS: dict[str, type[Message]] = {
     "raman": RamanSettings,
@@ -63,10 +70,6 @@ class _StoppedError(Exception):
     """The operator stopped the run while it was paused."""
 
 
-class NodeLostError(RuntimeError):
-    """A node's liveliness token disappeared (the run pauses until its devices are back)."""
-
-
 @dataclass
 class Outcome:
     status: records.RunStatus
@@ -82,7 +85,8 @@ def _noop(_shots: int, _note: str | None) -> None:
 
 class Sequencer:
     """Runs one plan; ``progress(new_shots, note)`` is called after every shot and with notes
-    (scan results, running estimate)."""
+    (scan results, running estimate). ``resume_from``: the log of an earlier run of the same
+    plan; its shots count as taken and only the missing ones are run."""
 
     def __init__(
         self,
@@ -92,6 +96,7 @@ class Sequencer:
         predictions: Predictions,
         stop: threading.Event,
         progress: Callable[[int, str | None], None] = _noop,
+        resume_from: CampaignLog | None = None,
     ) -> None:
         self.session = session
         self.plan = plan
@@ -101,41 +106,68 @@ class Sequencer:
         self._stop = stop
         self.progress = progress
         self._rec: Recorder | None = None
+        self._unlogged: list[records.Transition] = []
+        self.machine = RunStateMachine(self._on_transition)
+        self._pause_request = threading.Event()
+        self._resume_request = threading.Event()
         self._acks: dict[str, Message] = {}
         self._requested: dict[str, Message] = {}
         self._lost: list[str] = []
+        self._logged = LoggedWork.from_log(resume_from) if resume_from else LoggedWork({}, {}, -1)
+        self._resumed_scans = {s.position: s for s in resume_from.scans} if resume_from else {}
         # Shot ids increase across runs too (a driver refuses an id not above its last one):
         # start at the Unix time in microseconds, faster than any shot rate.
-        self._next_shot = time.time_ns() // 1000
-        self._block_index = 0
+        self._next_shot = max(time.time_ns() // 1000, self._logged.last_shot_id + 1)
         self._n_shots = 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)
 
     @property
     def n_shots(self) -> int:
-        """Shots received and logged so far."""
+        """Shots received and logged by this run."""
         return self._n_shots
+
+    @property
+    def state(self) -> RunState:
+        return self.machine.state
+
+    def request_pause(self) -> None:
+        """Pause at the next shot boundary (the shots in flight are collected)."""
+        self._resume_request.clear()
+        self._pause_request.set()
+
+    def request_resume(self) -> None:
+        self._pause_request.clear()
+        self._resume_request.set()
 
     # ---------------------------------------------------------------- before the run
     def prepare(self, timeout_s: float = 30.0) -> schedule.PlanCost:
         """Wait for the devices, fetch limits, check the plan (PlanError lists every problem)."""
-        self.rig.wait_ready(timeout_s=timeout_s)
-        limits = schedule.RigLimits(
-            raman=self.rig.limits("raman", RamanLimits),
-            source_mass=self.rig.limits("source_mass", SourceMassLimits),
-            coils=self.rig.limits("coils", CoilLimits),
-        )
-        positions = {b.position for b in self.blocks}
-        predicted = {p: self.predictions.delta_nu0_hz(p) for p in sorted(positions)}
-        problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
-        if problems:
-            raise PlanError("plan refused by the rig's limits: " + "; ".join(problems))
+        self.machine.to("validating", "checking the plan against the rig's limits")
+        try:
+            self.rig.wait_ready(timeout_s=timeout_s)
+            limits = schedule.RigLimits(
+                raman=self.rig.limits("raman", RamanLimits),
+                source_mass=self.rig.limits("source_mass", SourceMassLimits),
+                coils=self.rig.limits("coils", CoilLimits),
+            )
+            positions = {b.position for b in self.blocks}
+            predicted = {p: self.predictions.delta_nu0_hz(p) for p in sorted(positions)}
+            problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
+            if problems:
+                raise PlanError("plan refused by the rig's limits: " + "; ".join(problems))
+        except (PlanError, NoReplyError, RequestError, BadReplyError) as exc:
+            self.machine.to("failed", str(exc))
+            raise
         return schedule.cost(self.plan, self.blocks)
 
     # ---------------------------------------------------------------- the run
     def run(self, recorder: Recorder) -> Outcome:
         self._rec = recorder
+        for t in self._unlogged:
+            self._write(records.RUN_STATE, t)
+        self._unlogged.clear()
         outcome = Outcome("completed", "", 0)
+        self.machine.to("running", "plan validated")
         state_sub = self.session.declare_subscriber(state_wildcard(self.plan.rig), self._on_state)
         node_sub = self.session.liveliness().declare_subscriber(
             node_wildcard(self.plan.rig), self._on_node, history=True
@@ -145,6 +177,7 @@ class Sequencer:
         except (FaultError, RequestError, BadReplyError, NoReplyError, FitError) as exc:
             outcome.status, outcome.message = "fault", str(exc)
             self._event("fault", str(exc))
+            self.machine.to("failed", str(exc))
         except _StoppedError:
             pass  # reported as interrupted below
         finally:
@@ -152,17 +185,28 @@ class Sequencer:
             state_sub.undeclare()
         if outcome.status == "completed" and self._stop.is_set():
             outcome.status, outcome.message = "interrupted", "stopped by the operator"
+            self._stopping()
             self._event("interrupt", outcome.message)
+            self.machine.to("aborted", outcome.message)
+        elif outcome.status == "completed":
+            self.machine.to("done", "every planned shot taken")
         outcome.n_shots = self._n_shots
         return outcome
+
+    def _stopping(self) -> bool:
+        """True once a stop was requested (entering ``stopping`` the first time)."""
+        if self._stop.is_set() and self.machine.state in ("running", "paused"):
+            self.machine.to("stopping", "stop requested")
+        return self._stop.is_set()
 
     def _execute(self, outcome: Outcome) -> None:
         scans: dict[str, list[tuple[float, Phase]]] = {}
         live: list[BlockPhase] = []
         pattern_len = len(self.plan.measurement.pattern)
+        outcome.scans.update(self._resumed_scans)
         n_measure = 0
-        for spec in self.blocks:
-            if self._stop.is_set():
+        for index, spec in enumerate(self.blocks):
+            if self._stopping():
                 return
             if spec.kind == "scan":
                 dnu0 = self.predictions.delta_nu0_hz(spec.position, spec.k_sign)
@@ -171,25 +215,29 @@ class Sequencer:
                 fit = outcome.scans.get(spec.position)
                 dnu0 = fit.delta_nu0_hz if fit else self.predictions.delta_nu0_hz(spec.position)
                 detuning = dnu0 * (1.0 + self.plan.measurement.detuning_offset_rel)
-            ack, shots = self._block_resuming(spec, detuning)
-            if len(shots) < spec.n_shots:
+            data = self._run_block(index, spec, detuning)
+            if data is None:
                 return  # stopped inside the block
-            k = np.array([s.k_sign for s in shots])
-            p_u = np.array([s.p_upper for s in shots])
-            p_l = np.array([s.p_lower for s in shots])
             if spec.kind == "scan":
-                where = f"scan {spec.position} at {ack.detuning_hz:.6g} Hz"
+                if spec.position in outcome.scans:
+                    continue  # fitted before the resume
+                where = f"scan {spec.position} at {data.detuning_hz:.6g} Hz"
                 scans.setdefault(spec.position, []).append(
-                    (ack.detuning_hz, ellipse_phase(p_l, p_u, where))
+                    (data.detuning_hz, ellipse_phase(data.p_lower, data.p_upper, where))
                 )
                 if len(scans[spec.position]) == len(self.plan.scan.offsets_hz):
-                    outcome.scans[spec.position] = self._fit_scan(spec.position, scans)
+                    outcome.scans[spec.position] = self._fit_scan(spec.position, scans, data.coils)
                 continue
             try:
-                coils = self._acks["coils"]
-                assert isinstance(coils, CoilSettings)
                 live += block_phases(
-                    n_measure, spec.position, ack.detuning_hz, coils, k, p_u, p_l, self.predictions
+                    n_measure,
+                    spec.position,
+                    data.detuning_hz,
+                    data.coils,
+                    data.k_sign,
+                    data.p_upper,
+                    data.p_lower,
+                    self.predictions,
                 )
                 outcome.live_estimate = combine(live, pattern_len, self.predictions)
             except FitError as exc:
@@ -199,11 +247,9 @@ class Sequencer:
                 self.progress(0, f"G/G0={outcome.live_estimate.ratio_to_nominal:.6f}")
 
     def _fit_scan(
-        self, position: str, scans: dict[str, list[tuple[float, Phase]]]
+        self, position: str, scans: dict[str, list[tuple[float, Phase]]], coils: CoilSettings
     ) -> records.ScanFit:
         k = self.plan.scan.k_sign
-        coils = self._acks["coils"]
-        assert isinstance(coils, CoilSettings)
         points = scans[position]
         fit = fit_scan(
             position,
@@ -217,41 +263,43 @@ class Sequencer:
         self.progress(0, f"Dnu0 {position} = {fit.delta_nu0_hz / 1e6:.4f} MHz")
         return fit
 
-    def _block_resuming(
-        self, spec: schedule.BlockSpec, detuning_hz: float
-    ) -> tuple[RamanSettings, list[ShotResult]]:
-        """Run a block; if the rig stops answering, pause, wait for it, re-command every
-        setting and run the whole block again (its partial shots stay logged)."""
-        while True:
+    # ---------------------------------------------------------------- one block
+    def _run_block(
+        self, index: int, spec: schedule.BlockSpec, detuning_hz: float
+    ) -> BlockData | None:
+        """Take the block's missing shots, one segment (a Block record, contiguous ids) per
+        attempt; pause and resume as needed. None: stopped."""
+        shots: list[ShotResult] = []
+        left = todo(spec, self._logged.have(index))
+        applied = self._logged.detuning_hz.get(index)
+        while left:
+            if self._stopping():
+                return None
             try:
-                return self._block(spec, detuning_hz)
-            except (NoReplyError, NodeLostError) as exc:
-                self._pause(str(exc))
+                ack = self._apply(spec, detuning_hz)
+            except NoReplyError as exc:
+                self._wait_for_rig(str(exc))
+                continue
+            if applied is not None and ack.detuning_hz != applied:
+                raise FaultError(
+                    f"block {index}: detuning {ack.detuning_hz} Hz applied on resume, "
+                    f"{applied} Hz before"
+                )
+            applied = ack.detuning_hz
+            if self.machine.state == "paused":
+                self._event("resume", "rig answering again; every setting re-applied")
+                self.machine.to("running", "settings re-applied; continuing the block")
+            self._write(records.BLOCKS, self._block_record(index, spec, ack, len(left)))
+            left, lost = self._shots(spec, ack, left, shots)
+            if lost:
+                self._wait_for_rig(lost)
+            elif left and self._pause_request.is_set():
+                self._operator_pause()
+        assert applied is not None
+        return BlockData.build(applied, self._logged.shots.get(index, {}), shots)
 
-    def _pause(self, reason: str) -> None:
-        """Wait up to plan.resume_timeout_s for every device; FaultError if they stay away."""
-        timeout_s = self.plan.resume_timeout_s
-        if timeout_s <= 0:
-            raise FaultError(reason)
-        self._event("pause", f"{reason}; waiting up to {timeout_s:g} s for the rig")
-        self.progress(0, "paused: rig not answering")
-        deadline = time.monotonic() + timeout_s
-        while not self._stop.is_set():
-            try:
-                self.rig.wait_ready(timeout_s=min(1.0, max(deadline - time.monotonic(), 0.0)))
-                break
-            except NoReplyError:
-                if time.monotonic() >= deadline:
-                    raise FaultError(f"{reason}; rig not back after {timeout_s:g} s") from None
-        if self._stop.is_set():
-            raise _StoppedError
-        self._lost.clear()
-        self._requested.clear()  # a restarted driver may hold other settings
-        self._event("resume", "rig answering again; re-running the block")
-
-    def _block(
-        self, spec: schedule.BlockSpec, detuning_hz: float
-    ) -> tuple[RamanSettings, list[ShotResult]]:
+    def _apply(self, spec: schedule.BlockSpec, detuning_hz: float) -> RamanSettings:
+        """Command the block's coils, mass position and Raman setting (unless unchanged)."""
         coils = coil_settings(self.cfg.coils).model_copy(
             update={"pulse_enabled": spec.pulse_enabled}
         )
@@ -262,9 +310,13 @@ class Sequencer:
             k_sign=spec.k_sign,
             T_s=self.cfg.interferometer.T_s,  # type: ignore[arg-type]
         )
-        ack = self._ensure("raman", raman, RamanSettings)
-        block = records.Block(
-            index=self._block_index,
+        return self._ensure("raman", raman, RamanSettings)
+
+    def _block_record(
+        self, index: int, spec: schedule.BlockSpec, ack: RamanSettings, n_shots: int
+    ) -> records.Block:
+        return records.Block(
+            index=index,
             kind=spec.kind,  # type: ignore[arg-type]
             position=spec.position,
             detuning_hz=ack.detuning_hz,
@@ -272,29 +324,47 @@ class Sequencer:
             k_reversal=spec.k_reversal,
             pulse_enabled=spec.pulse_enabled,
             first_shot_id=self._next_shot,
-            n_shots=spec.n_shots,
+            n_shots=n_shots,
         )
-        self._write(records.BLOCKS, block)
-        self._block_index += 1
-        return ack, self._shots(spec, ack)
 
-    def _shots(self, spec: schedule.BlockSpec, raman: RamanSettings) -> list[ShotResult]:
-        pending: deque[Pending[ShotResult]] = deque()
-        out: list[ShotResult] = []
-        for i in range(spec.n_shots):
-            if self._stop.is_set():
+    def _shots(
+        self,
+        spec: schedule.BlockSpec,
+        raman: RamanSettings,
+        left: list[int | None],
+        out: list[ShotResult],
+    ) -> tuple[list[int | None], str]:
+        """Send the triggers of ``left`` (pipelined) until done, a pause or stop request, or a
+        lost node; collect every reply. Returns (triggers still to send, why shots were lost)."""
+        pending: deque[tuple[int | None, ShotTrigger, Pending[ShotResult]]] = deque()
+        missed: list[int | None] = []
+        lost = ""
+
+        def collect() -> None:
+            nonlocal lost
+            k, trigger, reply = pending.popleft()
+            try:
+                out.append(self._collect(reply, spec, raman))
+            except NoReplyError as exc:
+                missed.append(k)
+                lost = lost or str(exc)
+                self._command_error("shot", trigger, None, str(exc))
+
+        sent = 0
+        for k in left:
+            if self._stop.is_set() or self._pause_request.is_set() or self._lost or lost:
                 break
-            if self._lost:
-                raise NodeLostError(f"node lost: {', '.join(self._lost)}")
-            k = (spec.k_sign if i % 2 == 0 else -spec.k_sign) if spec.k_reversal else None
             trigger = ShotTrigger(shot_id=self._next_shot, k_sign=k)  # type: ignore[arg-type]
-            pending.append(self.rig.request("shot", trigger, ShotResult))
+            pending.append((k, trigger, self.rig.request("shot", trigger, ShotResult)))
             self._next_shot += 1
+            sent += 1
             if len(pending) >= self.plan.window:
-                out.append(self._collect(pending.popleft(), spec, raman))
+                collect()
         while pending:
-            out.append(self._collect(pending.popleft(), spec, raman))
-        return out
+            collect()
+        if self._lost and not lost:
+            lost = f"node lost: {', '.join(self._lost)}"
+        return missed + left[sent:], lost
 
     def _collect(
         self, pending: Pending[ShotResult], spec: schedule.BlockSpec, raman: RamanSettings
@@ -309,6 +379,37 @@ class Sequencer:
                 f"expected {spec.position}, {raman.detuning_hz} Hz"
             )
         return shot
+
+    # ---------------------------------------------------------------- pauses
+    def _wait_for_rig(self, reason: str) -> None:
+        """Pause until every device is served again (FaultError after resume_timeout_s)."""
+        timeout_s = self.plan.resume_timeout_s
+        if timeout_s <= 0:
+            raise FaultError(reason)
+        if self.machine.state == "running":
+            self._event("pause", f"fault: {reason}; waiting up to {timeout_s:g} s for the rig")
+            self.machine.to("paused", f"rig lost: {reason}")
+            self.progress(0, "paused: rig not answering")
+        deadline = time.monotonic() + timeout_s
+        while not self._stopping():
+            try:
+                self.rig.wait_ready(timeout_s=min(1.0, max(deadline - time.monotonic(), 0.0)))
+                break
+            except NoReplyError:
+                if time.monotonic() >= deadline:
+                    raise FaultError(f"{reason}; rig not back after {timeout_s:g} s") from None
+        if self._stop.is_set():
+            raise _StoppedError
+        self._lost.clear()
+        self._requested.clear()  # a restarted driver may hold other settings
+
+    def _operator_pause(self) -> None:
+        self._event("pause", "pause requested by the operator")
+        self.machine.to("paused", "operator pause")
+        while not self._resume_request.wait(0.1):
+            if self._stopping():
+                raise _StoppedError
+        self._requested.clear()  # the operator may have touched the rig
 
     # ---------------------------------------------------------------- commands and records
     def _ensure(self, device: Device, settings: M, reply_type: type[M]) -> M:
@@ -347,6 +448,13 @@ class Sequencer:
 
     def _event(self, kind: records.EventKind, message: str) -> None:
         self._write(records.EVENTS, records.Event(kind=kind, message=message, t_unix_s=time.time()))
+
+    def _on_transition(self, old: RunState, new: RunState, reason: str) -> None:
+        t = records.Transition(old=old, new=new, reason=reason, t_unix_s=time.time())
+        if self._rec is None:
+            self._unlogged.append(t)  # before run(): logged when the recorder is there
+        else:
+            self._write(records.RUN_STATE, t)
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         device = str(sample.key_expr).split("/")[2]

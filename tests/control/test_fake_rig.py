@@ -80,6 +80,18 @@ def test_campaign_against_fake_rig(tmp_path: Path) -> None:
     log = read_log(log_path)
     assert [e.kind for e in log.events][:2] == ["pause", "resume"]
     assert "no device answered" in log.events[0].message
-    assert log.n_shots > 10 * 40 + 320  # the interrupted block's shots, then all again
+    # The interrupted block went on with the shots it lacked: every planned shot exactly once.
+    assert log.n_shots == 10 * 40 + 320
+    assert len(set(log.shots["shot_id"].tolist())) == log.n_shots
+    assert (log.shots["block"] >= 0).all()
+    assert [int((log.shots["block"] == b.index).sum()) for b in log.blocks] == [40] * 18
+    assert len(log.segments) == len(log.blocks) + 1  # one block resumed in a second segment
+    assert [(t.old, t.new) for t in log.transitions] == [
+        ("idle", "validating"),
+        ("validating", "running"),
+        ("running", "paused"),
+        ("paused", "running"),
+        ("running", "done"),
+    ]
     assert log.run_stop is not None and log.run_stop.status == "completed"
     assert log.run_start is not None and log.run_start.seeds["backend"] is None
