@@ -1,21 +1,29 @@
-"""The simulated instrument's devices: state, limits, and what a command or a shot does.
+"""The simulated shot device, and the whole simulated instrument as a set of drivers.
 
-Holds the truth (apparatus config plus truth overrides the analysis never sees) and the
-simulator config. Thread-safe: Zenoh calls the handlers from its own threads.
+``SimShot`` holds the truth (apparatus config plus truth overrides the analysis never sees), the
+physics and the noise. It takes the settings of each shot from the settings devices: the drivers
+themselves when they run in the same process, otherwise a ``StateMirror`` of their state
+publications (a split rig, e.g. a real coil driver in its own process). ``Instrument`` builds
+the drivers of the devices a node serves. Thread-safe: Zenoh calls the handlers from its threads.
 """
 
 from __future__ import annotations
 
 import threading
 import time
+from collections.abc import Iterable
 
 import numpy as np
+import zenoh
 
 from gctl.config.schema import ApparatusConfig
-from gctl.limits import RamanLimits, Range
-from gctl.protocol.apparatus import coil_settings, raman_settings, with_coil_settings
+from gctl.drivers.kit import SETTINGS_TYPES, Driver, SettingsDriver, ShotDriver
+from gctl.drivers.mirror import StateMirror
+from gctl.protocol.apparatus import with_coil_settings
+from gctl.protocol.keys import DEVICES, Device
 from gctl.protocol.messages import (
     CoilSettings,
+    Message,
     RamanSettings,
     ShotResult,
     ShotTrigger,
@@ -23,22 +31,21 @@ from gctl.protocol.messages import (
 )
 from gctl.protocol.server import DeviceStateError
 from sim_backend.config import SimulatorConfig
+from sim_backend.devices import SimCoils, SimRaman, SimSourceMass
 from sim_backend.phases import PerShotPhysics, PhaseTable, Physics, State
 from sim_backend.shots import ShotNoise
 
 
-def _quantize(value: float, step: float) -> float:
-    """``value`` on the grid of ``step`` (unchanged when it is already on it)."""
-    if step <= 0:
-        return value
-    n = round(value / step)
-    return value if abs(value / step - n) < 1e-6 else n * step
+class SimShot(ShotDriver):
+    """Shots from the model phases plus noise, with the settings the other devices hold."""
 
-
-class Instrument:
-    """Raman, source mass, coils and shot devices of one simulated rig."""
-
-    def __init__(self, truth: ApparatusConfig, sim: SimulatorConfig, seed: int) -> None:
+    def __init__(
+        self,
+        truth: ApparatusConfig,
+        sim: SimulatorConfig,
+        seed: int,
+        local: dict[Device, SettingsDriver],
+    ) -> None:
         self.truth = truth
         self.sim = sim
         seeds = np.random.SeedSequence(seed).spawn(2)
@@ -50,77 +57,56 @@ class Instrument:
             if sim.table.mode == "table"
             else PerShotPhysics(physics, sim.table)
         )
-        i = truth.interferometer
-        lim = sim.limits
-        self.raman_limits = RamanLimits(
-            detuning_hz=lim.detuning_hz, T_s=lim.T_s or Range(min=i.T_s, max=i.T_s)
-        )
-        self.mass_limits = lim.source_mass
-        self.coil_limits = lim.coils
+        self._local = local
+        self._remote = [d for d in SETTINGS_TYPES if d not in local]
+        self._mirror: StateMirror | None = None
         self._lock = threading.Lock()
-        self.raman = raman_settings(truth)
-        self.mass = SourceMassSettings(position=sim.initial_position)
-        self.mass_limits.check(self.mass)
-        self.coils = coil_settings(truth.coils)
-        self._coils_model = truth.coils
         self._t0_s = sim.clock.start_unix_s if sim.clock.start_unix_s is not None else time.time()
         self._elapsed_s = 0.0
-        self._last_shot_id = -1
-        self._states: dict[int, State] = {}  # per k_sign, for the current settings
+        self._position: str | None = None  # at the last shot (a change costs the move time)
+        self._states: dict[tuple[int, str, float, CoilSettings], State] = {}
 
-    def _state(self, k_sign: int) -> State:
-        state = self._states.get(k_sign)
+    def start(self, session: zenoh.Session, rig: str) -> None:
+        if self._remote:
+            types = {d: SETTINGS_TYPES[d] for d in self._remote}
+            self._mirror = StateMirror(session, rig, types)
+
+    def close(self) -> None:
+        if self._mirror is not None:
+            self._mirror.close()
+
+    def _settings(self, device: Device) -> Message:
+        driver = self._local.get(device)
+        if driver is not None:
+            return driver.read()
+        value = self._mirror.get(device) if self._mirror is not None else None
+        if value is None:
+            raise DeviceStateError(f"{device} settings unknown: no {device} state received yet")
+        return value
+
+    def _state(self, k_sign: int, position: str, detuning_hz: float, coils: CoilSettings) -> State:
+        key = (k_sign, position, detuning_hz, coils)
+        state = self._states.get(key)
         if state is None:
-            position = self.mass.position
-            state = State(k_sign, position, self.raman.detuning_hz, self._coils_model)  # type: ignore[arg-type]
-            self._states[k_sign] = state
+            if len(self._states) > 64:
+                self._states.clear()
+            coil_model = with_coil_settings(self.truth.coils, coils)
+            state = State(k_sign, position, detuning_hz, coil_model)  # type: ignore[arg-type]
+            self._states[key] = state
         return state
 
-    def set_raman(self, cmd: RamanSettings) -> RamanSettings:
-        self.raman_limits.check(cmd)
-        applied = cmd.model_copy(
-            update={"detuning_hz": _quantize(cmd.detuning_hz, self.sim.quantization.detuning_hz)}
-        )
-        with self._lock:
-            self.raman = applied
-            self._states.clear()
-        return applied
-
-    def move_mass(self, cmd: SourceMassSettings) -> SourceMassSettings:
-        """Moves (advancing the instrument clock by the move time) and replies when done."""
-        self.mass_limits.check(cmd)
-        with self._lock:
-            if cmd.position != self.mass.position:
-                self._elapsed_s += self.sim.clock.mass_move_time_s
-            self.mass = cmd
-            self._states.clear()
-        return cmd
-
-    def set_coils(self, cmd: CoilSettings) -> CoilSettings:
-        self.coil_limits.check(cmd)
-        step = self.sim.quantization.current_a
-        applied = cmd.model_copy(
-            update={
-                "bias_current_a": _quantize(cmd.bias_current_a, step),
-                "short_current_a": _quantize(cmd.short_current_a, step),
-            }
-        )
-        with self._lock:
-            self.coils = applied
-            self._coils_model = with_coil_settings(self.truth.coils, applied)
-            self._states.clear()
-        return applied
-
     def shoot(self, trigger: ShotTrigger) -> ShotResult:
+        raman = self._settings("raman")
+        mass = self._settings("source_mass")
+        coils = self._settings("coils")
+        assert isinstance(raman, RamanSettings) and isinstance(mass, SourceMassSettings)
+        assert isinstance(coils, CoilSettings)
+        k_sign = trigger.k_sign if trigger.k_sign is not None else raman.k_sign
         with self._lock:
-            if trigger.shot_id <= self._last_shot_id:
-                raise DeviceStateError(
-                    f"shot_id {trigger.shot_id} not above the last one ({self._last_shot_id})"
-                )
-            self._last_shot_id = trigger.shot_id
-            raman, mass, coils = self.raman, self.mass, self.coils
-            k_sign = trigger.k_sign if trigger.k_sign is not None else raman.k_sign
-            state = self._state(k_sign)
+            if self._position is not None and mass.position != self._position:
+                self._elapsed_s += self.sim.clock.mass_move_time_s
+            self._position = mass.position
+            state = self._state(k_sign, mass.position, raman.detuning_hz, coils)
             t_s = self._elapsed_s
             self._elapsed_s += self.sim.clock.cycle_time_s
             delta, z, common = self.noise.next_shot()
@@ -144,13 +130,63 @@ class Instrument:
             pulse_enabled=coils.pulse_enabled,
         )
 
-    def warm_up(self) -> None:
-        """Build the model (k_sign of the Raman setting) and the phase terms of the initial
-        settings at every mass position, so the first shots are not slow."""
-        k_sign = self.raman.k_sign
+    def warm_up(self, k_sign: int, detuning_hz: float) -> None:
+        """Build the model and the phase terms of the initial settings at both mass positions,
+        so the first shots are not slow."""
         if isinstance(self.physics, PhaseTable):
             for position in ("close", "far"):
-                state = State(k_sign, position, self.raman.detuning_hz, self._coils_model)
+                state = State(k_sign, position, detuning_hz, self.truth.coils)
                 self.physics.entry(state)
         else:
             self.physics.physics.warm_up(k_sign)
+
+
+class Instrument:
+    """The simulated rig: the settings devices and, if served, the shot device (its physics
+    tables are built only then). ``set_*``, ``move_mass`` and ``shoot`` drive it in-process
+    (tests, benchmarks); ``drivers`` are what a node serves."""
+
+    def __init__(
+        self,
+        truth: ApparatusConfig,
+        sim: SimulatorConfig,
+        seed: int,
+        devices: Iterable[Device] = DEVICES,
+    ) -> None:
+        self.truth = truth
+        self.sim = sim
+        self.devices = [d for d in DEVICES if d in set(devices)]
+        self.raman = SimRaman(truth, sim)
+        self.mass = SimSourceMass(truth, sim)
+        self.coils = SimCoils(truth, sim)
+        settings: list[SettingsDriver] = [self.raman, self.mass, self.coils]
+        local = {d.device: d for d in settings if d.device in self.devices}
+        self.shot = SimShot(truth, sim, seed, local) if "shot" in self.devices else None
+        self.drivers: list[Driver] = [*local.values(), *([self.shot] if self.shot else [])]
+
+    @property
+    def physics(self) -> PhaseTable | PerShotPhysics:
+        assert self.shot is not None, "no shot device in this instrument"
+        return self.shot.physics
+
+    def _command(self, driver: SettingsDriver, settings: Message) -> Message:
+        driver.limits.check(settings)  # type: ignore[arg-type]
+        return driver.apply(settings)  # type: ignore[arg-type]
+
+    def set_raman(self, cmd: RamanSettings) -> Message:
+        return self._command(self.raman, cmd)
+
+    def move_mass(self, cmd: SourceMassSettings) -> Message:
+        return self._command(self.mass, cmd)
+
+    def set_coils(self, cmd: CoilSettings) -> Message:
+        return self._command(self.coils, cmd)
+
+    def shoot(self, trigger: ShotTrigger) -> ShotResult:
+        assert self.shot is not None, "no shot device in this instrument"
+        return self.shot.shoot(trigger)
+
+    def warm_up(self) -> None:
+        if self.shot is not None:
+            r = self.raman.read()
+            self.shot.warm_up(r.k_sign, r.detuning_hz)

@@ -6,11 +6,8 @@ The simulator is imported only when this command runs: nothing else in gctl load
 from __future__ import annotations
 
 import argparse
-import signal
-import sys
-import threading
+from typing import TYPE_CHECKING
 
-from gctl.backend_process import READY
 from gctl.cli.common import (
     UserError,
     add_config_options,
@@ -18,8 +15,11 @@ from gctl.cli.common import (
     apparatus_from_args,
     print_json,
 )
-from gctl.protocol.keys import check_name
+from gctl.protocol.keys import DEVICES, Device, check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
+
+if TYPE_CHECKING:
+    from gctl.drivers.kit import DriverNode
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,28 +31,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Serve a simulated rig. The apparatus config (--preset/--config/--set) is "
         "what the analysis also believes; --truth-set changes only the simulated truth.",
     )
-    serve.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
-    where = serve.add_mutually_exclusive_group()
-    where.add_argument("--listen", metavar="ENDPOINT", help=f"default {DEFAULT_ENDPOINT}")
-    where.add_argument("--connect", metavar="ENDPOINT", help="connect to a peer or router")
-    add_config_options(serve)
     serve.add_argument(
-        "--truth-set",
-        action="append",
-        default=[],
-        metavar="KEY=VALUE",
-        help="truth override, e.g. constants.G_m3_kg_s2=6.6760e-11 (repeatable)",
+        "--devices",
+        metavar="LIST",
+        help="serve only these devices, comma-separated (default: all four); the others run "
+        "elsewhere, e.g. a lab driver (gctl driver serve)",
     )
-    serve.add_argument("--sim-config", metavar="FILE", help="simulator config TOML")
-    serve.add_argument(
-        "--sim-set", action="append", default=[], metavar="KEY=VALUE", help="simulator override"
-    )
-    serve.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
-    serve.add_argument(
-        "--exit-on-stdin-eof",
-        action="store_true",
-        help="stop when stdin closes (a parent process holding the pipe has exited)",
-    )
+    add_node_options(serve)
+    add_sim_options(serve)
     serve.set_defaults(func=run_serve)
     check = sub.add_parser(
         "check",
@@ -74,40 +60,81 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.set_defaults(func=run_check)
 
 
-def run_serve(args: argparse.Namespace) -> int:
-    from gctl.config.loader import ConfigError
-    from sim_backend.config import load_simulator_config
-    from sim_backend.instrument import Instrument
-    from sim_backend.node import serve
+def add_node_options(parser: argparse.ArgumentParser) -> None:
+    """--rig, --listen/--connect and --exit-on-stdin-eof of a node."""
+    parser.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
+    where = parser.add_mutually_exclusive_group()
+    where.add_argument("--listen", metavar="ENDPOINT", help=f"default {DEFAULT_ENDPOINT}")
+    where.add_argument(
+        "--connect", metavar="ENDPOINT", help="join the node or router listening there"
+    )
+    parser.add_argument(
+        "--exit-on-stdin-eof",
+        action="store_true",
+        help="stop when stdin closes (a parent process holding the pipe has exited)",
+    )
 
+
+def add_sim_options(parser: argparse.ArgumentParser) -> None:
+    """The apparatus config and the simulator's truth, config and seed."""
+    add_config_options(parser)
+    parser.add_argument(
+        "--truth-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="truth override, e.g. constants.G_m3_kg_s2=6.6760e-11 (repeatable)",
+    )
+    parser.add_argument("--sim-config", metavar="FILE", help="simulator config TOML")
+    parser.add_argument(
+        "--sim-set", action="append", default=[], metavar="KEY=VALUE", help="simulator override"
+    )
+    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+
+
+def node_endpoints(args: argparse.Namespace) -> tuple[str, list[str], list[str]]:
+    """(rig, listen, connect) of a node: it listens on the default endpoint unless told."""
     try:
         rig = check_name(args.rig)
         listen = [check_endpoint(args.listen or DEFAULT_ENDPOINT)] if not args.connect else []
         connect = [check_endpoint(args.connect)] if args.connect else []
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    return rig, listen, connect
+
+
+def parse_devices(text: str | None) -> list[Device]:
+    """``coils,raman`` -> the devices (all four for None)."""
+    if text is None:
+        return list(DEVICES)
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    unknown = [n for n in names if n not in DEVICES]
+    if unknown or not names:
+        raise UserError(f"unknown devices {unknown or text!r}; devices: {', '.join(DEVICES)}")
+    return names  # type: ignore[return-value]
+
+
+def sim_node_from_args(args: argparse.Namespace, rig: str, devices: list[Device]) -> DriverNode:
+    """The simulated node of ``devices``, from the options of ``add_sim_options``."""
+    from gctl.config.loader import ConfigError
+    from sim_backend.config import load_simulator_config
+    from sim_backend.node import sim_node
+
+    try:
         sim = load_simulator_config(args.sim_config, args.sim_set)
-    except (ValueError, ConfigError) as exc:
+    except ConfigError as exc:
         raise UserError(str(exc)) from None
     args.overrides = [*args.overrides, *args.truth_set]
-    truth = apparatus_from_args(args)
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
-    if args.exit_on_stdin_eof:
-        threading.Thread(target=_stop_on_eof, args=(stop,), daemon=True).start()
-    instrument = Instrument(truth, sim, args.seed)
-    instrument.warm_up()
-    where = f"listen={listen[0]}" if listen else f"connect={connect[0]}"
+    return sim_node(apparatus_from_args(args), sim, args.seed, rig, devices)
 
-    def ready() -> None:
-        print(f"{READY} rig={rig} {where}", flush=True)
 
-    serve(instrument, rig, listen, connect, stop, ready)
+def run_serve(args: argparse.Namespace) -> int:
+    from gctl.drivers.kit import run_node
+
+    devices = parse_devices(args.devices)
+    rig, listen, connect = node_endpoints(args)
+    run_node(sim_node_from_args(args, rig, devices), listen, connect, args.exit_on_stdin_eof)
     return 0
-
-
-def _stop_on_eof(stop: threading.Event) -> None:
-    sys.stdin.read()
-    stop.set()
 
 
 def run_check(args: argparse.Namespace) -> int:

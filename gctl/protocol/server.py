@@ -1,9 +1,11 @@
-"""Device side of the protocol: serve one device's command and limits keys.
+"""Device side of the protocol: serve one device's command, limits and readback keys.
 
 A driver (the simulator or a real one) supplies a handler that applies a validated command and
 returns the settings actually applied (or a shot result). ``DeviceServer`` parses, calls it, and
 turns every failure into an ``ErrorReply``: ``invalid`` (bad message), ``limit`` (LimitError),
-``state`` (DeviceStateError), ``internal`` (anything else). Applied settings are also published.
+``state`` (DeviceStateError), ``internal`` (DeviceFaultError or anything else). Applied settings are
+published on the state key *before* the reply goes out, so a node that follows the publications
+(a split shot device) has them before the sequencer can trigger the next shot.
 """
 
 from __future__ import annotations
@@ -27,9 +29,14 @@ class DeviceStateError(RuntimeError):
     """A command that is valid and within limits but not possible in the device's state."""
 
 
+class DeviceFaultError(RuntimeError):
+    """The device reported a fault (e.g. an instrument error queue entry)."""
+
+
 class DeviceServer(Generic[M]):
-    """Serves ``gctl/<rig>/<device>/cmd`` (and ``/limits`` if given); keep a reference to it
-    for as long as it should serve (queryables are undeclared when garbage-collected)."""
+    """Serves ``gctl/<rig>/<device>/cmd``, ``/limits`` if given and a readback query on
+    ``/state`` if ``readback`` is given; keep a reference to it for as long as it should serve
+    (queryables are undeclared when garbage-collected), or ``close()`` it."""
 
     def __init__(
         self,
@@ -40,21 +47,36 @@ class DeviceServer(Generic[M]):
         handler: Callable[[M], Message],
         limits: Message | None = None,
         publish_key: str | None = None,
+        readback: Callable[[], Message] | None = None,
     ) -> None:
         self.device = device
         self._request_type = request_type
         self._handler = handler
+        self._readback = readback
         self._publisher = session.declare_publisher(
             publish_key or state_key(rig, device),
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
-        self._cmd = session.declare_queryable(cmd_key(rig, device), self._on_command)
         self._limits_json = limits.model_dump_json() if limits is not None else None
-        self._limits = (
-            session.declare_queryable(limits_key(rig, device), self._on_limits)
-            if limits is not None
-            else None
-        )
+        self._queryables = [session.declare_queryable(cmd_key(rig, device), self._on_command)]
+        if limits is not None:
+            self._queryables.append(
+                session.declare_queryable(limits_key(rig, device), self._on_limits)
+            )
+        if readback is not None:
+            self._queryables.append(
+                session.declare_queryable(state_key(rig, device), self._on_readback)
+            )
+
+    def publish(self, message: Message) -> None:
+        self._publisher.put(message.model_dump_json())
+
+    def close(self) -> None:
+        """Stop serving (undeclare the queryables and the publisher)."""
+        for q in self._queryables:
+            q.undeclare()
+        self._queryables.clear()
+        self._publisher.undeclare()
 
     def _on_command(self, query: zenoh.Query) -> None:
         payload = query.payload.to_bytes() if query.payload is not None else b""
@@ -71,23 +93,43 @@ class DeviceServer(Generic[M]):
         except DeviceStateError as exc:
             self._error(query, "state", str(exc))
             return
+        except DeviceFaultError as exc:
+            log.error("%s: fault: %s", self.device, exc)
+            self._error(query, "internal", f"{self.device} fault: {exc}")
+            return
         except Exception as exc:
             log.exception("%s: command failed", self.device)
             self._error(query, "internal", f"{type(exc).__name__}: {exc}")
             return
         data = result.model_dump_json()
-        query.reply(query.key_expr, data)
         self._publisher.put(data)
+        query.reply(query.key_expr, data)
 
-    def _on_limits(self, query: zenoh.Query) -> None:
+    def _empty_query(self, query: zenoh.Query) -> bool:
         payload = query.payload.to_bytes() if query.payload is not None else b""
         try:
             Empty.model_validate_json(payload or b"{}")
         except ValidationError as exc:
             self._error(query, "invalid", format_validation_error(exc))
+            return False
+        return True
+
+    def _on_limits(self, query: zenoh.Query) -> None:
+        if self._empty_query(query):
+            assert self._limits_json is not None
+            query.reply(query.key_expr, self._limits_json)
+
+    def _on_readback(self, query: zenoh.Query) -> None:
+        if not self._empty_query(query):
             return
-        assert self._limits_json is not None
-        query.reply(query.key_expr, self._limits_json)
+        assert self._readback is not None
+        try:
+            data = self._readback().model_dump_json()
+        except Exception as exc:
+            log.exception("%s: readback failed", self.device)
+            self._error(query, "internal", f"{type(exc).__name__}: {exc}")
+            return
+        query.reply(query.key_expr, data)
 
     def _error(self, query: zenoh.Query, code: str, message: str, limit: str | None = None) -> None:
         reply = ErrorReply.model_validate({"code": code, "message": message, "limit": limit})

@@ -1,0 +1,233 @@
+"""Driver bases and the node that serves them: the Zenoh plumbing written once.
+
+A driver author subclasses ``SettingsDriver`` (raman, source_mass, coils) and writes ``apply``
+(set the hardware, return what it actually holds), ``read`` (read it back) and optionally
+``fault`` (e.g. the instrument's error queue), or ``ShotDriver`` and writes ``shoot``.
+``DriverNode`` does the rest: the command, limits and readback queryables
+(``gctl.protocol.server.DeviceServer``), limit checks before anything is applied, the state
+publications (also the readback when the node starts, so followers learn a restarted device's
+state), refusal of repeated shot ids, a liveliness token, logging, and a clean shutdown.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import sys
+import threading
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Sequence
+from typing import ClassVar, Generic, TypeVar
+
+import zenoh
+
+from gctl.backend_process import READY
+from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
+from gctl.protocol.keys import Device, check_name, node_key, shots_key
+from gctl.protocol.messages import (
+    CoilSettings,
+    Message,
+    RamanSettings,
+    ShotResult,
+    ShotTrigger,
+    SourceMassSettings,
+)
+from gctl.protocol.server import DeviceFaultError, DeviceServer, DeviceStateError
+from gctl.protocol.transport import session_config
+
+log = logging.getLogger(__name__)
+
+LEASE_MS = 2000  # a hung node loses its liveliness token after this (NOTES-zenoh-mcap.md)
+SETTINGS_TYPES: dict[Device, type[Message]] = {
+    "raman": RamanSettings,
+    "source_mass": SourceMassSettings,
+    "coils": CoilSettings,
+}
+S = TypeVar("S", RamanSettings, SourceMassSettings, CoilSettings)
+Limits = RamanLimits | SourceMassLimits | CoilLimits
+
+
+class Driver(ABC):
+    """What every driver has: the device it implements, hooks for the node's life."""
+
+    device: ClassVar[Device]
+
+    def start(self, session: zenoh.Session, rig: str) -> None:  # noqa: B027 (optional hook)
+        """Called once the node's session is open (e.g. to follow other devices); default none."""
+
+    def fault(self) -> str | None:
+        """A fault the device reports after a command (None: none). Checked after each one."""
+        return None
+
+    def close(self) -> None:  # noqa: B027 (optional hook)
+        """Release the hardware (called on every exit path of the node)."""
+
+
+class SettingsDriver(Driver, Generic[S]):
+    """A device with settings: the node checks ``limits`` and then calls ``apply``."""
+
+    settings_type: ClassVar[type[Message]]
+    limits: Limits
+
+    @abstractmethod
+    def apply(self, settings: S) -> S:
+        """Set the device (``settings`` are within ``limits``); return the settings it holds now
+        (quantized, as read back)."""
+
+    @abstractmethod
+    def read(self) -> S:
+        """The settings the device holds now, read back from it."""
+
+
+class ShotDriver(Driver):
+    """The shot device: take one shot and report the settings it was taken with."""
+
+    device: ClassVar[Device] = "shot"
+
+    @abstractmethod
+    def shoot(self, trigger: ShotTrigger) -> ShotResult:
+        """Take one shot (the node has already refused repeated shot ids)."""
+
+
+class _Served:
+    """One driver behind one DeviceServer: the handler the server calls."""
+
+    def __init__(self, session: zenoh.Session, rig: str, driver: Driver) -> None:
+        self.driver = driver
+        self._last_shot_id = -1
+        self._lock = threading.Lock()
+        if isinstance(driver, SettingsDriver):
+            self.server: DeviceServer = DeviceServer(
+                session,
+                rig,
+                driver.device,
+                driver.settings_type,
+                self._apply,
+                driver.limits,
+                readback=driver.read,
+            )
+        else:
+            assert isinstance(driver, ShotDriver)
+            self.server = DeviceServer(
+                session, rig, "shot", ShotTrigger, self._shoot, None, shots_key(rig)
+            )
+
+    def _checked_fault(self) -> None:
+        fault = self.driver.fault()
+        if fault:
+            raise DeviceFaultError(fault)
+
+    def _apply(self, settings: Message) -> Message:
+        driver = self.driver
+        assert isinstance(driver, SettingsDriver)
+        driver.limits.check(settings)  # type: ignore[arg-type]
+        with self._lock:
+            applied = driver.apply(settings)  # type: ignore[arg-type]
+            self._checked_fault()
+        if type(applied) is not driver.settings_type:
+            raise TypeError(f"{driver.device} driver returned a {type(applied).__name__}")
+        log.info("%s applied %s", driver.device, applied.model_dump_json())
+        return applied
+
+    def _shoot(self, trigger: ShotTrigger) -> Message:
+        driver = self.driver
+        assert isinstance(driver, ShotDriver)
+        with self._lock:
+            if trigger.shot_id <= self._last_shot_id:
+                raise DeviceStateError(
+                    f"shot_id {trigger.shot_id} not above the last one ({self._last_shot_id})"
+                )
+            self._last_shot_id = trigger.shot_id
+            result = driver.shoot(trigger)
+            self._checked_fault()
+        if result.shot_id != trigger.shot_id:
+            raise TypeError(f"shot driver answered shot {result.shot_id} for {trigger.shot_id}")
+        return result
+
+
+def node_session_config(listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
+    """A node that listens is a Zenoh router, so that nodes of other processes can join it
+    (peers do not forward between peers); a node that connects is a client of one."""
+    conf = session_config(listen, connect, lease_ms=LEASE_MS)
+    conf.insert_json5("mode", '"router"' if listen else '"client"')
+    return conf
+
+
+class DriverNode:
+    """Serves ``drivers`` as node ``name`` of ``rig`` until ``stop`` is set."""
+
+    def __init__(self, rig: str, name: str, drivers: Sequence[Driver]) -> None:
+        devices = [d.device for d in drivers]
+        if len(set(devices)) != len(devices):
+            raise ValueError(f"a device served twice: {devices}")
+        self.rig = check_name(rig)
+        self.name = check_name(name, "node name")
+        self.drivers = list(drivers)
+
+    def serve(
+        self,
+        listen: Sequence[str],
+        connect: Sequence[str],
+        stop: threading.Event,
+        on_ready: Callable[[], None] = lambda: None,
+    ) -> None:
+        """Open the session, serve, and on every exit path undeclare everything, close the
+        drivers and the session (an open session hangs the interpreter at exit)."""
+        served: list[_Served] = []
+        try:
+            with zenoh.open(node_session_config(listen, connect)) as session:
+                try:
+                    for driver in self.drivers:
+                        driver.start(session, self.rig)
+                        served.append(_Served(session, self.rig, driver))
+                    for s in served:
+                        if isinstance(s.driver, SettingsDriver):
+                            s.server.publish(s.driver.read())
+                    token = session.liveliness().declare_token(node_key(self.rig, self.name))
+                    try:
+                        log.info(
+                            "node %s of rig %s serves %s",
+                            self.name,
+                            self.rig,
+                            ", ".join(d.device for d in self.drivers),
+                        )
+                        on_ready()
+                        while not stop.wait(0.2):
+                            pass
+                    finally:
+                        token.undeclare()
+                finally:
+                    for s in served:
+                        s.server.close()
+        finally:
+            for driver in self.drivers:
+                try:
+                    driver.close()
+                except Exception:
+                    log.exception("%s: close failed", driver.device)
+
+
+def run_node(
+    node: DriverNode,
+    listen: Sequence[str],
+    connect: Sequence[str],
+    exit_on_stdin_eof: bool = False,
+) -> None:
+    """Serve until SIGINT or SIGTERM (or stdin closing); print the ready line when serving."""
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    if exit_on_stdin_eof:
+        threading.Thread(target=_stop_on_eof, args=(stop,), daemon=True).start()
+    where = f"listen={listen[0]}" if listen else f"connect={connect[0]}"
+    devices = ",".join(d.device for d in node.drivers)
+
+    def ready() -> None:
+        print(f"{READY} rig={node.rig} {where} devices={devices}", flush=True)
+
+    node.serve(listen, connect, stop, ready)
+
+
+def _stop_on_eof(stop: threading.Event) -> None:
+    sys.stdin.read()
+    stop.set()
