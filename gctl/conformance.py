@@ -1,13 +1,22 @@
-"""Protocol conformance checks of a running rig (simulated or a lab driver).
+"""Protocol conformance checks of a running rig or of one device (simulated or a lab driver).
 
 ``check_rig(session, rig)`` commands every device (it MOVES the source mass and changes the
 Raman and coil settings; run it on a rig that is safe to drive) and checks what comes back
 against docs/protocol.md. ``gctl backend check --connect ENDPOINT`` runs it. "must" checks are
 what the sequencer relies on; "should" checks are good practice (reported, not fatal).
+
+``check_device(session, rig, device)`` is the stricter suite of one device as a driver-kit node
+serves it (``gctl driver check --device coils --connect ENDPOINT``): replies that validate,
+readback and state publication equal to the acknowledgement, every limit refused by name, bad
+messages and unknown schema versions refused, a liveliness token; for the shot device (the other
+devices must be running) the others' settings reported in the shot, the per-shot k_sign,
+pipelining and repeated ids. tests/drivers runs it on every simulated device and on the PyVISA
+coil driver, with the node's lifecycle (token gone at stop, fast failure, restart).
 """
 
 from __future__ import annotations
 
+import json
 import threading
 import time
 from collections.abc import Callable
@@ -16,11 +25,13 @@ from typing import Literal
 
 import zenoh
 
-from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
-from gctl.protocol.client import RequestError, RigClient
-from gctl.protocol.keys import DEVICES, cmd_key, node_wildcard, state_wildcard
+from gctl.limits import CoilLimits, RamanLimits, Range, SourceMassLimits
+from gctl.protocol.client import Pending, RequestError, RigClient
+from gctl.protocol.keys import DEVICES, Device, cmd_key, node_wildcard, state_key, state_wildcard
 from gctl.protocol.messages import (
     CoilSettings,
+    Empty,
+    Message,
     RamanSettings,
     ShotResult,
     ShotTrigger,
@@ -38,16 +49,13 @@ class Check:
     detail: str
 
 
-class _Checker:
+class _Base:
     def __init__(self, session: zenoh.Session, rig: str, ready_timeout_s: float) -> None:
         self.session = session
         self.ready_timeout_s = ready_timeout_s
         self.rig_name = rig
         self.rig = RigClient(session, rig)
         self.results: list[Check] = []
-        self.raman_ack: RamanSettings | None = None
-        self.coil_ack: CoilSettings | None = None
-        self.position: str | None = None
         self.next_id = time.time_ns() // 1000  # above any earlier run's ids (see the sequencer)
 
     def check(self, name: str, level: Level, fn: Callable[[], str]) -> bool:
@@ -57,6 +65,45 @@ class _Checker:
             detail, passed = f"{type(exc).__name__}: {exc}", False
         self.results.append(Check(name, level, passed, detail))
         return passed
+
+    def token(self) -> str:
+        replies = list(self.session.liveliness().get(node_wildcard(self.rig_name), timeout=2))
+        names = [str(r.ok.key_expr) for r in replies if r.ok is not None]
+        assert names, f"no liveliness token under {node_wildcard(self.rig_name)}"
+        return ", ".join(names)
+
+    def _shot(self, k_sign: int | None = None) -> ShotResult:
+        trigger = ShotTrigger(shot_id=self.next_id, k_sign=k_sign)  # type: ignore[arg-type]
+        self.next_id += 1
+        result = self.rig.command("shot", trigger, ShotResult)
+        assert result.shot_id == trigger.shot_id, f"shot_id {result.shot_id} for {trigger.shot_id}"
+        return result
+
+    def pipelined(self) -> str:
+        first = self.next_id
+        pending = [
+            self.rig.request("shot", ShotTrigger(shot_id=first + i), ShotResult) for i in range(32)
+        ]
+        self.next_id += 32
+        ids = [p.result().shot_id for p in pending]
+        assert ids == list(range(first, first + 32)), "replies out of order or missing"
+        return "32 in flight"
+
+    def repeated_id(self) -> str:
+        try:
+            self.rig.command("shot", ShotTrigger(shot_id=self.next_id - 1), ShotResult)
+        except RequestError as exc:
+            assert exc.error.code == "state", f"code {exc.error.code!r}, expected 'state'"
+            return exc.error.message
+        raise AssertionError("took a shot with an id already used")
+
+
+class _Checker(_Base):
+    def __init__(self, session: zenoh.Session, rig: str, ready_timeout_s: float) -> None:
+        super().__init__(session, rig, ready_timeout_s)
+        self.raman_ack: RamanSettings | None = None
+        self.coil_ack: CoilSettings | None = None
+        self.position: str | None = None
 
     def run(self) -> list[Check]:
         if not self.check("devices served", "must", self.served):
@@ -79,12 +126,6 @@ class _Checker:
     def served(self) -> str:
         self.rig.wait_ready(timeout_s=self.ready_timeout_s)
         return ", ".join(cmd_key(self.rig_name, d) for d in DEVICES)
-
-    def token(self) -> str:
-        replies = list(self.session.liveliness().get(node_wildcard(self.rig_name), timeout=2))
-        names = [str(r.ok.key_expr) for r in replies if r.ok is not None]
-        assert names, f"no token under {node_wildcard(self.rig_name)}"
-        return ", ".join(names)
 
     def limits(self) -> str:
         self.raman_limits = self.rig.limits("raman", RamanLimits)
@@ -159,13 +200,6 @@ class _Checker:
             sub.undeclare()
         return "received"
 
-    def _shot(self, k_sign: int | None = None) -> ShotResult:
-        trigger = ShotTrigger(shot_id=self.next_id, k_sign=k_sign)  # type: ignore[arg-type]
-        self.next_id += 1
-        result = self.rig.command("shot", trigger, ShotResult)
-        assert result.shot_id == trigger.shot_id, f"shot_id {result.shot_id} for {trigger.shot_id}"
-        return result
-
     def shot(self) -> str:
         raman, coils, position = self._settings()
         r = self._shot()
@@ -181,25 +215,204 @@ class _Checker:
         assert self._shot().k_sign == raman.k_sign, "override leaked into the next shot"
         return "ok"
 
-    def pipelined(self) -> str:
-        first = self.next_id
-        pending = [
-            self.rig.request("shot", ShotTrigger(shot_id=first + i), ShotResult) for i in range(32)
-        ]
-        self.next_id += 32
-        ids = [p.result().shot_id for p in pending]
-        assert ids == list(range(first, first + 32)), "replies out of order or missing"
-        return "32 in flight"
-
-    def repeated_id(self) -> str:
-        try:
-            self.rig.command("shot", ShotTrigger(shot_id=self.next_id - 1), ShotResult)
-        except RequestError as exc:
-            assert exc.error.code == "state", f"code {exc.error.code!r}, expected 'state'"
-            return exc.error.message
-        raise AssertionError("took a shot with an id already used")
-
 
 def check_rig(session: zenoh.Session, rig: str, ready_timeout_s: float = 10.0) -> list[Check]:
     """Run every check in order (later checks need the earlier settings)."""
     return _Checker(session, rig, ready_timeout_s).run()
+
+
+LIMITS_TYPES: dict[Device, type[Message]] = {
+    "raman": RamanLimits,
+    "source_mass": SourceMassLimits,
+    "coils": CoilLimits,
+}
+SETTINGS: dict[Device, type[Message]] = {
+    "raman": RamanSettings,
+    "source_mass": SourceMassSettings,
+    "coils": CoilSettings,
+}
+
+
+def _inside(r: Range, fraction: float = 0.3) -> float:
+    return r.min + fraction * (r.max - r.min)
+
+
+class _DeviceChecker(_Base):
+    def __init__(
+        self, session: zenoh.Session, rig: str, device: Device, ready_timeout_s: float
+    ) -> None:
+        super().__init__(session, rig, ready_timeout_s)
+        self.device = device
+        self.ack: Message | None = None
+
+    def run(self) -> list[Check]:
+        if not self.check(f"{self.device} served", "must", self.served):
+            return self.results
+        self.check("liveliness token", "must", self.token)
+        self.check("invalid message refused", "must", self.invalid)
+        self.check("unknown schema_version refused", "must", self.schema_version)
+        if self.device == "shot":
+            self.check("shot reports the other devices' settings", "must", self.shot_settings)
+            self.check("per-shot k_sign honoured", "must", self.k_override)
+            self.check("pipelined shots answered in order", "must", self.pipelined)
+            self.check("repeated shot id refused", "must", self.repeated_id)
+            return self.results
+        if not self.check("limits reply validates", "must", self.limits):
+            return self.results
+        if not self.check("acknowledges with the applied settings", "must", self.acknowledges):
+            return self.results
+        self.check("readback equals the applied settings", "must", self.readback)
+        self.check("state published after a command", "must", self.state)
+        self.check("out-of-limit settings refused, limit named", "must", self.refusals)
+        return self.results
+
+    def served(self) -> str:
+        self.rig.wait_ready([self.device], timeout_s=self.ready_timeout_s)
+        return cmd_key(self.rig_name, self.device)
+
+    def _raw(self, payload: str, reply_type: type[Message]) -> Message:
+        handler = self.session.get(
+            cmd_key(self.rig_name, self.device),
+            payload=payload,
+            timeout=10.0,
+            congestion_control=zenoh.CongestionControl.BLOCK,
+        )
+        return Pending(self.device, handler, reply_type).result()
+
+    def _refused(self, payload: str, code: str) -> str:
+        reply_type = ShotResult if self.device == "shot" else SETTINGS[self.device]
+        try:
+            self._raw(payload, reply_type)
+        except RequestError as exc:
+            assert exc.error.code == code, f"code {exc.error.code!r}, expected {code!r}"
+            return exc.error.message
+        raise AssertionError(f"accepted {payload}")
+
+    def invalid(self) -> str:
+        return self._refused(Empty().model_dump_json(), "invalid")
+
+    def schema_version(self) -> str:
+        message = (
+            ShotTrigger(shot_id=self.next_id) if self.device == "shot" else self._request()
+        ).model_dump(mode="json")
+        return self._refused(json.dumps({**message, "schema_version": 2}), "invalid")
+
+    def limits(self) -> str:
+        self.lim = self.rig.limits(self.device, LIMITS_TYPES[self.device])
+        return self.lim.model_dump_json(exclude={"schema_version"})
+
+    def _request(self) -> Message:
+        if not hasattr(self, "lim"):
+            self.lim = self.rig.limits(self.device, LIMITS_TYPES[self.device])
+        lim = self.lim
+        if isinstance(lim, RamanLimits):
+            return RamanSettings(
+                detuning_hz=_inside(lim.detuning_hz) + 0.1234, k_sign=-1, T_s=_inside(lim.T_s)
+            )
+        if isinstance(lim, SourceMassLimits):
+            return SourceMassSettings(position=lim.positions[-1])
+        assert isinstance(lim, CoilLimits)
+        return CoilSettings(
+            bias_current_a=_inside(lim.bias_current_a, 0.6),
+            short_current_a=_inside(lim.short_current_a, 0.3),
+            pulse_start_after_pi_s=_inside(lim.pulse_start_after_pi_s),
+            pulse_duration_s=_inside(lim.pulse_duration_s),
+            pulse_enabled=True,
+        )
+
+    def _ranges(self) -> dict[str, Range]:
+        return {k: v for k, v in self.lim if isinstance(v, Range)}
+
+    def acknowledges(self) -> str:
+        want = self._request()
+        ack = self.rig.command(self.device, want, SETTINGS[self.device])  # type: ignore[arg-type]
+        ranges = self._ranges()
+        for field, value in want:
+            got = getattr(ack, field)
+            if field in ranges:
+                tol = 1e-6 * (ranges[field].max - ranges[field].min)
+                assert abs(got - value) <= tol, f"{field}: applied {got} for {value} (> {tol})"
+            else:
+                assert got == value, f"{field}: applied {got!r} for {value!r}"
+        self.ack = ack
+        return ack.model_dump_json(exclude={"schema_version"})
+
+    def readback(self) -> str:
+        handler = self.session.get(
+            state_key(self.rig_name, self.device), payload=Empty().model_dump_json(), timeout=5.0
+        )
+        got = Pending(self.device, handler, SETTINGS[self.device]).result()
+        assert got == self.ack, f"readback {got} != applied {self.ack}"
+        return "equal"
+
+    def state(self) -> str:
+        got: list[bytes] = []
+        arrived = threading.Event()
+
+        def on_sample(sample: zenoh.Sample) -> None:
+            got.append(sample.payload.to_bytes())
+            arrived.set()
+
+        sub = self.session.declare_subscriber(state_key(self.rig_name, self.device), on_sample)
+        try:
+            time.sleep(0.1)  # let the subscription reach the node
+            self.rig.command(self.device, self._request(), SETTINGS[self.device])  # type: ignore[arg-type]
+            assert arrived.wait(2.0), f"no publication on {state_key(self.rig_name, self.device)}"
+        finally:
+            sub.undeclare()
+        published = SETTINGS[self.device].model_validate_json(got[-1])
+        assert published == self.ack, f"published {published} != applied {self.ack}"
+        return "equal to the acknowledgement"
+
+    def refusals(self) -> str:
+        base = self._request()
+        cases: list[tuple[str, Message]] = []
+        if isinstance(self.lim, SourceMassLimits):
+            cases.append(("positions", SourceMassSettings(position="nowhere")))
+        for field, r in self._ranges().items():
+            over = r.max + max(1.0, abs(r.max))
+            cases.append((field, base.model_copy(update={field: over})))
+        for field, message in cases:
+            want = f"{self.device}.{field}"
+            try:
+                self.rig.command(self.device, message, SETTINGS[self.device])  # type: ignore[arg-type]
+            except RequestError as exc:
+                assert exc.error.code == "limit", f"{want}: code {exc.error.code!r}"
+                assert exc.error.limit == want, f"limit named {exc.error.limit!r}, not {want!r}"
+                continue
+            raise AssertionError(f"accepted {field} above its limit {want}")
+        return ", ".join(f"{self.device}.{f}" for f, _ in cases)
+
+    def _readbacks(self) -> dict[Device, Message]:
+        out = {}
+        for device, settings_type in SETTINGS.items():
+            handler = self.session.get(
+                state_key(self.rig_name, device), payload=Empty().model_dump_json(), timeout=5.0
+            )
+            out[device] = Pending(device, handler, settings_type).result()
+        return out
+
+    def shot_settings(self) -> str:
+        settings = self._readbacks()
+        r = self._shot()
+        for device, message in settings.items():
+            for field, value in message:
+                name = "mass_position" if field == "position" else field
+                if name != "schema_version":
+                    got = getattr(r, name)
+                    assert got == value, f"shot {name} {got!r}, {device} holds {value!r}"
+        self.raman_k = settings["raman"].k_sign  # type: ignore[attr-defined]
+        return f"p_upper {r.p_upper:.4f}, p_lower {r.p_lower:.4f}"
+
+    def k_override(self) -> str:
+        k = getattr(self, "raman_k", 1)
+        assert self._shot(-k).k_sign == -k, f"k_sign {-k} not applied"
+        assert self._shot().k_sign == k, "override leaked into the next shot"
+        return "ok"
+
+
+def check_device(
+    session: zenoh.Session, rig: str, device: Device, ready_timeout_s: float = 10.0
+) -> list[Check]:
+    """Run the device suite in order (it commands the device; later checks need earlier ones)."""
+    return _DeviceChecker(session, rig, device, ready_timeout_s).run()

@@ -19,6 +19,7 @@ from gctl.protocol.keys import DEVICES, Device, check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
 
 if TYPE_CHECKING:
+    from gctl.conformance import Check
     from gctl.drivers.kit import DriverNode
 
 
@@ -139,8 +140,6 @@ def run_serve(args: argparse.Namespace) -> int:
 
 def run_check(args: argparse.Namespace) -> int:
     """Exit status 0 when every "must" check passes."""
-    from dataclasses import asdict
-
     from gctl.conformance import check_rig
     from gctl.protocol.transport import open_session
 
@@ -150,14 +149,20 @@ def run_check(args: argparse.Namespace) -> int:
             results = check_rig(session, rig, args.timeout)
     except Exception as exc:  # zenoh.ZError when nothing listens there
         raise UserError(f"cannot check {args.connect}: {exc}") from None
+    return report_checks(args, f"rig {rig!r}", endpoint, results)
+
+
+def report_checks(args: argparse.Namespace, what: str, endpoint: str, results: list[Check]) -> int:
+    """Print the checks (or JSON with --json); 0 when every "must" check passed, else 1."""
+    from dataclasses import asdict
+
     ok = all(r.passed for r in results if r.level == "must")
     if args.json:
-        print_json(
-            {"rig": rig, "endpoint": endpoint, "ok": ok, "checks": [asdict(r) for r in results]}
-        )
+        checks = [asdict(r) for r in results]
+        print_json({"rig": args.rig, "endpoint": endpoint, "ok": ok, "checks": checks})
     else:
         for r in results:
             mark = "ok  " if r.passed else ("FAIL" if r.level == "must" else "warn")
             print(f"{mark} [{r.level:6}] {r.name}: {r.detail}")
-        print(f"rig {rig!r} at {endpoint}: {'conforms' if ok else 'does NOT conform'}")
+        print(f"{what} at {endpoint}: {'conforms' if ok else 'does NOT conform'}")
     return 0 if ok else 1

@@ -1,0 +1,108 @@
+"""``gctl driver``: serve a device driver as its own node, and check a device's conformance.
+
+``gctl driver serve sim:coils,raman`` serves simulated devices (the rest of the rig runs
+elsewhere); ``gctl driver serve scpi-coils --driver-set bias_resource=...`` the PyVISA coil
+driver; ``gctl driver serve MODULE:FACTORY`` a lab's own driver, where ``FACTORY(config_path,
+overrides)`` returns its ``gctl.drivers.kit`` drivers. docs/drivers.md walks through it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+from gctl.cli.backend import (
+    add_node_options,
+    add_sim_options,
+    node_endpoints,
+    parse_devices,
+    sim_node_from_args,
+)
+from gctl.cli.common import UserError, add_json_option
+from gctl.protocol.keys import DEVICES, check_name
+from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
+
+BUILTIN = {"scpi-coils": "gctl.drivers.scpi_coils:drivers"}
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("driver", help="device drivers: serve one, check one")
+    sub = parser.add_subparsers(dest="driver_command", metavar="ACTION", required=True)
+    serve = sub.add_parser(
+        "serve",
+        help="serve a driver as a node of a rig",
+        description="Serve DRIVER: sim:DEVICES (simulated devices, comma-separated), "
+        "scpi-coils (coil currents on SCPI current sources over PyVISA) or MODULE:FACTORY.",
+    )
+    serve.add_argument("driver", metavar="DRIVER", help="sim:DEVICES, scpi-coils, MODULE:FACTORY")
+    serve.add_argument("--name", help="node name (liveliness token; default from DRIVER)")
+    serve.add_argument("--driver-config", metavar="FILE", help="the driver's config TOML")
+    serve.add_argument(
+        "--driver-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="driver config override, e.g. bias_resource=GPIB0::12::INSTR (repeatable)",
+    )
+    add_node_options(serve)
+    add_sim_options(serve)
+    serve.set_defaults(func=run_serve)
+    check = sub.add_parser(
+        "check",
+        help="run the conformance suite of one device against a running driver",
+        description="The device suite of gctl.conformance. It COMMANDS the device (for shot: "
+        "the other devices must be running too): use it on hardware that is safe to drive.",
+    )
+    check.add_argument("--device", required=True, choices=DEVICES)
+    check.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
+    check.add_argument("--connect", metavar="ENDPOINT", default=DEFAULT_ENDPOINT)
+    check.add_argument(
+        "--timeout", type=float, default=10.0, help="seconds to wait for the device (default 10)"
+    )
+    add_json_option(check)
+    check.set_defaults(func=run_check)
+
+
+def run_serve(args: argparse.Namespace) -> int:
+    from gctl.config.loader import ConfigError
+    from gctl.drivers.kit import DriverNode, run_node
+
+    rig, listen, connect = node_endpoints(args)
+    spec = BUILTIN.get(args.driver, args.driver)
+    if spec.startswith("sim:"):
+        node = sim_node_from_args(args, rig, parse_devices(spec[4:]))
+        if args.name:
+            node = DriverNode(rig, args.name, node.drivers)
+    else:
+        module_name, _, factory_name = spec.partition(":")
+        if not factory_name:
+            raise UserError(f"driver {args.driver!r}: expected sim:DEVICES, scpi-coils or M:F")
+        try:
+            factory = getattr(importlib.import_module(module_name), factory_name)
+            drivers = factory(args.driver_config, args.driver_set)
+        except ConfigError as exc:
+            raise UserError(str(exc)) from None
+        try:
+            name = check_name(args.name or args.driver.replace(":", "-").replace(".", "_")[-64:])
+            node = DriverNode(rig, name, drivers)
+        except ValueError as exc:
+            for driver in drivers:
+                driver.close()
+            raise UserError(str(exc)) from None
+    run_node(node, listen, connect, args.exit_on_stdin_eof)
+    return 0
+
+
+def run_check(args: argparse.Namespace) -> int:
+    """Exit status 0 when every "must" check passes."""
+    from gctl.cli.backend import report_checks
+    from gctl.conformance import check_device
+    from gctl.protocol.transport import open_session
+
+    try:
+        rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
+        with open_session(connect=[endpoint]) as session:
+            results = check_device(session, rig, args.device, args.timeout)
+    except Exception as exc:  # zenoh.ZError when nothing listens there
+        raise UserError(f"cannot check {args.connect}: {exc}") from None
+    return report_checks(args, f"{args.device} of rig {rig!r}", endpoint, results)
