@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from pydantic import Field
@@ -53,6 +54,7 @@ class AnalysisSettings(Strict):
         4_000, ge=100, le=10_000_000, description="per cloud, for the budget's derivatives"
     )
     seed: int = Field(0, ge=0)
+    systematics: bool = Field(True, description="compute the systematic budget (slower)")
     uncertainties: ParameterUncertainties = ParameterUncertainties()
 
 
@@ -79,13 +81,19 @@ def _step(name: str) -> float:
     return 1e-5 if name.endswith("_m") else 1e-4
 
 
+@lru_cache(maxsize=4)
+def _model_for(cfg_json: str) -> ApparatusModel:
+    """One model (and field maps) per distinct apparatus config in this process."""
+    return ApparatusModel(ApparatusConfig.model_validate_json(cfg_json))
+
+
 class CampaignModel:
     """Cloud-averaged model phases for one apparatus config, per k_eff direction."""
 
     def __init__(self, cfg: ApparatusConfig, settings: AnalysisSettings) -> None:
         self.cfg = cfg
         self.settings = settings
-        self._base = ApparatusModel(cfg)
+        self._base = _model_for(cfg.model_dump_json())
         rng = np.random.default_rng(settings.seed)
         n = max(settings.model_atoms, settings.budget_atoms) // 2
         self._half = {c: rng.standard_normal((6, n)) for c in ("upper", "lower")}
@@ -219,7 +227,8 @@ def extract_g(
         per_k[k] = -g0 * d / s0
         weights[k] = 1.0 / (g0 * sd / abs(s0)) ** 2
         # G = -G0 D / S0 and D moves with M: d(G/G)/dp = -(dM/dp) / S0
-        slopes[k] = {n: -v / s0 for n, v in model.parameter_slopes(k, nu_c, nu_f).items()}
+        if model.settings.systematics:
+            slopes[k] = {n: -v / s0 for n, v in model.parameter_slopes(k, nu_c, nu_f).items()}
         s0s.append(s0), ds.append(d), dstd.append(sd)
     wsum = sum(weights.values())
     g = sum(per_k[k] * weights[k] for k in per_k) / wsum
@@ -227,7 +236,7 @@ def extract_g(
     # systematic: the same cloud parameters act on every k direction; G is the weighted mean,
     # so its sensitivity is the weighted mean of the per-k sensitivities (relative, per unit)
     lines = []
-    for n in ParameterUncertainties.model_fields:
+    for n in ParameterUncertainties.model_fields if slopes else ():
         rel_per_unit = sum(slopes[k][n] * weights[k] for k in slopes) / wsum
         sigma = getattr(unc, n)
         lines.append(BudgetLine(n, sigma, rel_per_unit, abs(rel_per_unit * sigma)))

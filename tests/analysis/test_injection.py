@@ -1,0 +1,84 @@
+"""Injection and recovery: campaigns simulated with a G that differs from CODATA by 300 ppm (the
+simulator's truth, invisible to the analysis) return it within the stated uncertainty, and over
+20 seeds the pulls (G_fit - G_true) / sigma have mean ~0 and spread ~1.
+
+The backend is a real `gctl backend serve` process; the sequencer runs in the test process (one
+model build for all campaigns) and writes a real MCAP log that the analysis reads back.
+"""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import numpy as np
+
+from analysis.campaign import analyze_log
+from analysis.gvalue import AnalysisSettings
+from gctl.backend_process import BackendProcess
+from gctl.cli.campaign import _run_start, _run_stop
+from gctl.config import load_apparatus
+from gctl.protocol.transport import free_tcp_endpoint, open_session
+from gctl.recorder import Recorder
+from gctl.records import RUN_START, RUN_STOP
+from gctl.sequencer.plan import load_plan
+from gctl.sequencer.predict import Predictions
+from gctl.sequencer.runner import Sequencer
+
+N_SEEDS = 20
+G_TRUE = 6.67430e-11 * (1 + 300e-6)
+PLAN = [
+    "scan.shots_per_point=60",
+    "measurement.shots_per_block=50",
+    "measurement.total_shots=1600",  # 32 blocks = 8 FCCF units
+    "model_atoms=300",
+]
+
+
+def test_injected_g_is_recovered_with_unit_pulls(tmp_path: Path) -> None:
+    endpoint = free_tcp_endpoint()
+    cfg = load_apparatus("config2")
+    plan, plan_text = load_plan(None, PLAN)
+    serve = [
+        "--rig",
+        plan.rig,
+        "--listen",
+        endpoint,
+        "--seed",
+        "7",
+        "--preset",
+        "config2",
+        "--truth-set",
+        f"constants.G_m3_kg_s2={G_TRUE!r}",
+        "--sim-set",
+        "table.n_atoms=1000",
+        "--sim-set",
+        "table.n_atoms_magnetic=20",
+    ]
+    predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
+    settings = AnalysisSettings(model_atoms=4000, systematics=False)
+    g_fit, sigma = [], []
+    with BackendProcess(serve) as _backend, open_session(connect=[endpoint]) as session:
+        for seed in range(N_SEEDS):
+            out = tmp_path / f"c{seed}.mcap"
+            seq = Sequencer(session, plan, cfg, predictions, threading.Event())
+            seq.prepare()
+            with Recorder(out) as rec:
+                rec.write(RUN_START, _run_start(plan, plan_text, cfg, endpoint, True))
+                outcome = seq.run(rec)
+                rec.write(RUN_STOP, _run_stop(outcome))
+            assert outcome.status == "completed"
+            result = analyze_log(out, settings=settings)
+            assert result.g is not None, result.problems
+            g_fit.append(result.g.G_m3_kg_s2)
+            sigma.append(result.g.G_m3_kg_s2 * result.g.stat_rel)
+    pulls = (np.array(g_fit) - G_TRUE) / np.array(sigma)
+    # sigma comes from the scatter of 8 units (7 dof): pulls are Student-t, std sqrt(7/5) = 1.18.
+    # With 20 seeds the mean has std ~1.2/sqrt(20) = 0.27 and the sample std ~0.2: 3-sigma bands.
+    assert abs(pulls.mean()) < 0.8, pulls
+    assert 0.6 < pulls.std(ddof=1) < 1.9, pulls
+    # the combined estimate resolves the 300 ppm injection from CODATA
+    w = 1 / np.array(sigma) ** 2
+    g_mean = float(np.sum(w * np.array(g_fit)) / w.sum())
+    g_err = float(1 / np.sqrt(w.sum()))
+    assert abs(g_mean - G_TRUE) < 3.5 * g_err
