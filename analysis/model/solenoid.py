@@ -19,6 +19,7 @@ sheet itself (rho = a, |z| < b) B_z jumps by mu0 n I and the formula gives the m
 from __future__ import annotations
 
 import numpy as np
+from numba import vectorize
 from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
@@ -28,8 +29,9 @@ _CEL_TOL = 1e-10  # relative AGM step; convergence is quadratic, so the result i
 _CEL_MAX_ITER = 64
 
 
-def cel(kc: ArrayLike, p: ArrayLike, c: ArrayLike, s: ArrayLike) -> Array:
-    """Bulirsch's generalized complete elliptic integral, vectorized.
+@vectorize(["float64(float64, float64, float64, float64)"], nopython=True, cache=True)
+def cel(kc: float, p: float, c: float, s: float) -> float:  # pragma: no cover - compiled
+    """Bulirsch's generalized complete elliptic integral, a compiled numpy ufunc (broadcasts).
 
     cel(kc, p, c, s) = int_0^{pi/2} (c cos^2 t + s sin^2 t)
                        / ((cos^2 t + p sin^2 t) sqrt(cos^2 t + kc^2 sin^2 t)) dt
@@ -37,28 +39,22 @@ def cel(kc: ArrayLike, p: ArrayLike, c: ArrayLike, s: ArrayLike) -> Array:
     Algorithm of Bulirsch, Numer. Math. 13, 305 (1969), as given by Derby & Olbert (2010),
     appendix. p <= 0 is reduced to p > 0 by Bulirsch's transformation (Cauchy principal value for
     p < 0). cel(kc, 1, 1, 1) = K and cel(kc, 1, 1, kc^2) = E with complementary modulus kc.
-    Entries with kc = 0 (logarithmic divergence) are NaN.
+    kc = 0 (logarithmic divergence) and a non-converging AGM give NaN.
     """
-    kc_a, p_a, c_a, s_a = (np.asarray(v, dtype=float) for v in (kc, p, c, s))
-    kc_a, p_a, c_a, s_a = np.broadcast_arrays(kc_a, p_a, c_a, s_a)
-    singular = kc_a == 0.0
-    k = np.where(singular, 1.0, np.abs(kc_a))
-    positive = p_a > 0.0
-    # p > 0: pp = sqrt(p), cc = c, ss = s / pp.
-    pp_pos = np.sqrt(np.where(positive, p_a, 1.0))
-    # p <= 0: Bulirsch's transformation to an equivalent positive parameter (placeholder p = -1
-    # where p > 0, so that the unused branch stays finite; p = 0 gives pp = kc exactly).
-    p_neg = np.where(positive, -1.0, p_a)
-    g_neg = 1.0 - p_neg
-    q_neg = (1.0 - k * k) * (s_a - c_a * p_neg)
-    pp_neg = np.where(p_neg == 0.0, k, np.sqrt((k * k - p_neg) / g_neg))
-    cc_neg = (c_a - s_a) / g_neg
-    ss_neg = -q_neg / (g_neg * g_neg * pp_neg) + cc_neg * pp_neg
-    pp = np.where(positive, pp_pos, pp_neg)
-    cc = np.where(positive, c_a, cc_neg)
-    ss = np.where(positive, s_a / pp_pos, ss_neg)
-
-    em = np.ones_like(k)
+    if kc == 0.0:
+        return np.nan
+    k = abs(kc)
+    if p > 0.0:
+        pp = np.sqrt(p)
+        cc = c
+        ss = s / pp
+    else:
+        g = 1.0 - p
+        q = (1.0 - k * k) * (s - c * p)
+        pp = k if p == 0.0 else np.sqrt((k * k - p) / g)
+        cc = (c - s) / g
+        ss = -q / (g * g * pp) + cc * pp
+    em = 1.0
     f = cc
     cc = cc + ss / pp
     g = k / pp
@@ -67,8 +63,10 @@ def cel(kc: ArrayLike, p: ArrayLike, c: ArrayLike, s: ArrayLike) -> Array:
     g = em
     em = k + em
     kk = k
+    converged = False
     for _ in range(_CEL_MAX_ITER):
-        if not np.any(np.abs(g - k) > g * _CEL_TOL):
+        if abs(g - k) <= g * _CEL_TOL:
+            converged = True
             break
         k = 2.0 * np.sqrt(kk)
         kk = k * em
@@ -79,10 +77,9 @@ def cel(kc: ArrayLike, p: ArrayLike, c: ArrayLike, s: ArrayLike) -> Array:
         pp = g + pp
         g = em
         em = k + em
-    else:
-        raise RuntimeError("cel: AGM iteration did not converge")
-    out = 0.5 * np.pi * (ss + cc * em) / (em * (em + pp))
-    return np.where(singular, np.nan, out)
+    if not converged:
+        return np.nan
+    return 0.5 * np.pi * (ss + cc * em) / (em * (em + pp))
 
 
 def solenoid_field_t(
