@@ -168,8 +168,9 @@ def _read_chunk(body: bytes) -> bytes:
     return data
 
 
-def _records(data: bytes, topics: dict[int, str]) -> Iterator[tuple[str, bytes]]:
-    """(topic, payload) of the Message records in ``data``, registering Channel records."""
+def _records(data: bytes, topics: dict[int, str]) -> Iterator[tuple[str, bytes, int, int]]:
+    """(topic, payload, log time, publish time) of the Message records in ``data``,
+    registering Channel records."""
     pos, end = 0, len(data)
     while pos < end:
         opcode, length = _RECORD_HEADER.unpack_from(data, pos)
@@ -178,8 +179,13 @@ def _records(data: bytes, topics: dict[int, str]) -> Iterator[tuple[str, bytes]]
         if pos > end:
             raise McapError("record runs past the end of its chunk")
         if opcode == Opcode.MESSAGE:
-            channel_id = _MESSAGE_HEADER.unpack_from(data, body)[0]
-            yield topics[channel_id], data[body + _MESSAGE_HEADER.size : pos]
+            channel_id, _seq, log_time, publish_time = _MESSAGE_HEADER.unpack_from(data, body)
+            yield (
+                topics[channel_id],
+                data[body + _MESSAGE_HEADER.size : pos],
+                log_time,
+                publish_time,
+            )
         elif opcode == Opcode.CHANNEL:
             channel_id, _schema_id, topic_len = struct.unpack_from("<HHI", data, body)
             topics[channel_id] = data[body + 8 : body + 8 + topic_len].decode()
@@ -194,9 +200,10 @@ def check_magic(f: BinaryIO) -> None:
         raise LogError("not an MCAP file (bad magic)")
 
 
-def _iter_log(f: BinaryIO) -> Iterator[tuple[str, bytes]]:
-    """Messages in file order up to the data end (the summary repeats what came before).
-    Parsed directly: mcap's record objects cost ~15 us per message and index entry."""
+def iter_log(f: BinaryIO) -> Iterator[tuple[str, bytes, int, int]]:
+    """(topic, payload, log time, publish time) in file order up to the data end (the summary
+    repeats what came before). Parsed directly: mcap's record objects cost ~15 us per message
+    and index entry."""
     check_magic(f)
     topics: dict[int, str] = {}
     while True:
@@ -230,7 +237,7 @@ def read_log(path: Path | str) -> CampaignLog:
         check_magic(f)
         f.seek(0)
         try:
-            for topic, data in _iter_log(f):
+            for topic, data, _t_log, _t_pub in iter_log(f):
                 if topic == records.SHOTS:
                     shot_payloads.append(data)
                 elif topic in _MODELS:

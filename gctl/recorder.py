@@ -57,14 +57,27 @@ class Recorder:
 
     def write(self, topic: str, message: BaseModel, publish_time_ns: int | None = None) -> None:
         """Log one message now; ``publish_time_ns`` (default: now) e.g. the instrument time."""
-        data = message.model_dump_json().encode()
+        self.write_json(topic, type(message), message.model_dump_json().encode(), publish_time_ns)
+
+    def write_json(
+        self,
+        topic: str,
+        model: type[BaseModel],
+        data: bytes,
+        publish_time_ns: int | None = None,
+        log_time_ns: int | None = None,
+    ) -> None:
+        """Log an already serialized ``model`` message (e.g. copied from another log)."""
         now = time.time_ns()
         with self._lock:
             if self._closed:
                 raise ValueError(f"recorder {self.path} is closed")
-            channel = self._channel(topic, type(message))
+            channel = self._channel(topic, model)
             self._writer.add_message(
-                channel, log_time=now, data=data, publish_time=publish_time_ns or now
+                channel,
+                log_time=log_time_ns or now,
+                data=data,
+                publish_time=publish_time_ns or now,
             )
             self._dirty = True
 

@@ -111,3 +111,28 @@ class CommandError(Message):
     request: str = Field(description="the command as sent (JSON)")
     error: ErrorReply | None = Field(description="the device's error reply; None: no reply")
     message: str
+
+
+def topic_model(topic: str) -> type[Message] | None:
+    """The message model of a log topic (None: not a gctl topic)."""
+    from gctl.protocol.messages import CoilSettings, RamanSettings, ShotResult, SourceMassSettings
+
+    fixed: dict[str, type[Message]] = {
+        RUN_START: RunStart,
+        RUN_STOP: RunStop,
+        RUN_STATE: Transition,
+        SHOTS: ShotResult,
+        BLOCKS: Block,
+        SCAN: ScanFit,
+        EVENTS: Event,
+        ERRORS: CommandError,
+    }
+    devices: dict[str, type[Message]] = {
+        "raman": RamanSettings,
+        "source_mass": SourceMassSettings,
+        "coils": CoilSettings,
+    }
+    parts = topic.split("/")
+    if len(parts) == 3 and parts[2] in ("cmd", "ack", "state"):
+        return devices.get(parts[1])
+    return fixed.get(topic)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -112,11 +113,17 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         raise UserError(f"{path}: no such file")
     try:
         log = read_log(path)
+        if log.truncated:
+            print(
+                f"gctl: {path}: writer did not finish; recovered {log.n_shots} shots up to the "
+                f"last complete chunk ({log.truncation_message})",
+                file=sys.stderr,
+            )
         settings = AnalysisSettings(
             **({"model_atoms": args.model_atoms} if args.model_atoms else {})
         )
         result = analyze(log, args.method, settings)
-    except (AnalysisError, ValueError) as exc:
+    except (AnalysisError, ValueError, OSError) as exc:
         raise UserError(str(exc) if str(path) in str(exc) else f"{path}: {exc}") from None
     if args.plots:
         from analysis.plots import write_plots

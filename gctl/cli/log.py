@@ -56,6 +56,7 @@ def run_info(args: argparse.Namespace) -> int:
 
 
 def run_recover(args: argparse.Namespace) -> int:
+    from gctl.logfile import LogError
     from gctl.logrepair import recover
 
     src, dst = Path(args.src), Path(args.dst)
@@ -63,6 +64,9 @@ def run_recover(args: argparse.Namespace) -> int:
         raise UserError(f"no such log file: {src}")
     if dst.resolve() == src.resolve():
         raise UserError("OUT must differ from IN")
-    copied, stopped = recover(src, dst)
+    try:
+        copied, stopped = recover(src, dst)
+    except (OSError, LogError) as exc:
+        raise UserError(f"{src}: {exc}") from None
     print(f"{dst}: {copied} messages" + (f" (reading stopped at: {stopped})" if stopped else ""))
     return 0

@@ -118,12 +118,12 @@ class Sequencer:
         # Shot ids increase across runs too (a driver refuses an id not above its last one):
         # start at the Unix time in microseconds, faster than any shot rate.
         self._next_shot = max(time.time_ns() // 1000, self._logged.last_shot_id + 1)
-        self._n_shots = 0
+        self._n_shots = resume_from.n_shots if resume_from else 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)
 
     @property
     def n_shots(self) -> int:
-        """Shots received and logged by this run."""
+        """Shots in the log (those of a resumed log included)."""
         return self._n_shots
 
     @property
