@@ -37,7 +37,7 @@ def test_every_device_conforms(split_rig: str, coils: str) -> None:
             assert len(results) == (8 if device == "shot" else 9)
 
 
-@pytest.mark.parametrize("coils", sorted(COIL_DRIVERS))
+@pytest.mark.parametrize("coils", [pytest.param("sim", marks=pytest.mark.slow), "scpi"])
 def test_stop_and_restart(split_rig: str, coils: str) -> None:
     """Token gone and fast NoReplyError when the driver stops; after a restart it serves again,
     and the split shot device reports the restarted driver's settings."""

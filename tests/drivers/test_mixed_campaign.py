@@ -1,0 +1,48 @@
+"""A campaign against a mixed rig: the PyVISA coil driver (PyVISA-sim instrument) in its own
+process, raman, source mass and shot simulated in another; ``gctl campaign run --connect``
+produces G."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+from driver_procs import COIL_DRIVERS, driver, nodes
+
+from gctl.logfile import read_log
+from gctl.protocol.transport import free_tcp_endpoint
+
+TABLES = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
+PLAN = """
+name = "mixed"
+model_atoms = 300
+[scan]
+offsets_hz = [-2.0e6, 0.0, 2.0e6]
+shots_per_point = 100
+[measurement]
+shots_per_block = 100
+total_shots = 800
+"""
+
+
+def test_campaign_with_the_pyvisa_coil_driver(tmp_path: Path) -> None:
+    endpoint = free_tcp_endpoint()
+    plan, log_path = tmp_path / "plan.toml", tmp_path / "mixed.mcap"
+    plan.write_text(PLAN)
+    hub = ["backend", "serve", "--devices", "raman,source_mass,shot", "--listen", endpoint]
+    argv = [sys.executable, "-m", "gctl", "campaign", "run", str(plan), "--connect", endpoint]
+    argv += ["--out", str(log_path), "--json", "--no-progress", "--analysis-atoms", "300"]
+    with nodes([*hub, *TABLES], driver(COIL_DRIVERS["scpi"], endpoint)):
+        done = subprocess.run(argv, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 0, done.stderr
+    result = json.loads(done.stdout)
+    assert result["status"] == "completed"
+    g = result["analysis"]["G"]
+    assert abs(g["G_m3_kg_s2"] / 6.67430e-11 - 1.0) < max(
+        5 * g["G_std_m3_kg_s2"] / 6.6743e-11, 0.02
+    )
+    log = read_log(log_path)
+    assert log.run_stop is not None and log.run_stop.status == "completed"
+    assert set(log.shots["short_current_a"].tolist()) == {0.019}  # as read back over SCPI
