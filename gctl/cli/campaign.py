@@ -29,7 +29,8 @@ from gctl.config.loader import ConfigError
 
 if TYPE_CHECKING:
     from gctl.config.schema import ApparatusConfig
-    from gctl.records import RunStart, RunStop
+    from gctl.logfile import CampaignLog
+    from gctl.records import Event, RunStart, RunStop
     from gctl.sequencer.plan import CampaignPlan
     from gctl.sequencer.runner import Outcome
 
@@ -71,6 +72,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         type=int,
         metavar="N",
         help="atoms per cloud for the end-of-run analysis model (default: the analysis default)",
+    )
+    run.add_argument(
+        "--resume",
+        metavar="LOG.mcap",
+        help="continue the campaign of LOG (crashed, stopped or faulted): same plan and config "
+        "(from its run-start record); the new log (--out, default LOG-resumed.mcap) starts with "
+        "a copy of LOG's records and ends up with every planned shot exactly once",
     )
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_option(run)
@@ -141,6 +149,59 @@ def _run_start(
     )
 
 
+def _resume_source(
+    args: argparse.Namespace,
+) -> tuple[CampaignLog, CampaignPlan, str, ApparatusConfig, argparse.Namespace, int]:
+    """(log, plan, plan text, apparatus, simulator options, backend seed) of a run to resume:
+    everything from the log's run-start record (the original command line for the embedded
+    simulator's truth), the seed shifted so the resumed shots get fresh noise."""
+    from gctl.cli import build_parser
+    from gctl.config.schema import ApparatusConfig
+    from gctl.logfile import LogError, read_log
+    from gctl.sequencer.plan import CampaignPlan
+
+    given = [args.plan, args.shots, args.seed, args.preset, args.config]
+    if any(v is not None for v in given) or args.plan_set or args.overrides:
+        raise UserError(
+            "--resume takes the plan and config from the log: give neither a plan "
+            "nor --shots/--seed/--plan-set/--preset/--config/--set"
+        )
+    path = Path(args.resume)
+    if not path.is_file():
+        raise UserError(f"no such log file: {path}")
+    try:
+        log = read_log(path)
+    except (OSError, LogError) as exc:
+        raise UserError(f"{path}: {exc}") from None
+    start = log.run_start
+    if start is None:
+        raise UserError(f"{path}: no /run/start record, nothing to resume")
+    if log.run_stop is not None and log.run_stop.status == "completed":
+        raise UserError(f"{path}: the campaign completed; nothing to resume")
+    try:
+        plan = CampaignPlan.model_validate(start.plan)
+        cfg = ApparatusConfig.model_validate(start.apparatus)
+        original = build_parser().parse_args(start.argv[1:])
+    except (ValueError, SystemExit) as exc:
+        raise UserError(f"{path}: its run-start record cannot be reused: {exc}") from None
+    original.truth_set += args.truth_set
+    original.sim_set += args.sim_set
+    n_resumed = sum(e.message.startswith("resumed from ") for e in log.events)
+    return log, plan, start.plan_toml, cfg, original, plan.backend_seed + 1 + n_resumed
+
+
+def _resume_event(log: CampaignLog, copied: int, seed: int) -> Event:
+    from gctl.records import Event
+
+    how = f"truncated: {log.truncation_message}" if log.truncated else "finished file"
+    return Event(
+        kind="info",
+        message=f"resumed from {log.path}: {copied} records copied, {log.n_shots} shots "
+        f"({how}); backend seed {seed}",
+        t_unix_s=time.time(),
+    )
+
+
 def _run_stop(outcome: Outcome) -> RunStop:
     from gctl.records import RunStop
 
@@ -157,6 +218,7 @@ def run_campaign(args: argparse.Namespace) -> int:
 
     from gctl import records
     from gctl.backend_process import BackendError, BackendProcess
+    from gctl.logrepair import copy_log
     from gctl.protocol.client import NoReplyError
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
     from gctl.recorder import Recorder
@@ -164,27 +226,40 @@ def run_campaign(args: argparse.Namespace) -> int:
     from gctl.sequencer.predict import Predictions
     from gctl.sequencer.runner import Outcome, PlanError, Sequencer
 
-    overrides = list(args.plan_set)
-    if args.shots is not None:
-        overrides.append(f"measurement.total_shots={args.shots}")
-    if args.seed is not None:
-        overrides.append(f"backend_seed={args.seed}")
-    try:
-        plan, plan_text = load_plan(args.plan, overrides)
-        endpoint = check_endpoint(args.connect) if args.connect else free_tcp_endpoint()
-    except (ConfigError, ValueError) as exc:
-        raise UserError(str(exc)) from None
     if args.connect and (args.truth_set or args.sim_set or args.seed is not None):
         raise UserError("--truth-set, --sim-set and --seed apply to the embedded simulator only")
-    cfg = apparatus_from_args(args)
+    try:
+        endpoint = check_endpoint(args.connect) if args.connect else free_tcp_endpoint()
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    resumed: CampaignLog | None = None
+    if args.resume:
+        resumed, plan, plan_text, cfg, sim_args, seed = _resume_source(args)
+        out = Path(
+            args.out or Path(args.resume).with_name(Path(args.resume).stem + "-resumed.mcap")
+        )
+        if out.resolve() == Path(args.resume).resolve():
+            raise UserError("--out must differ from the log given to --resume")
+    else:
+        overrides = list(args.plan_set)
+        if args.shots is not None:
+            overrides.append(f"measurement.total_shots={args.shots}")
+        if args.seed is not None:
+            overrides.append(f"backend_seed={args.seed}")
+        try:
+            plan, plan_text = load_plan(args.plan, overrides)
+        except ConfigError as exc:
+            raise UserError(str(exc)) from None
+        cfg = apparatus_from_args(args)
+        sim_args, seed = args, plan.backend_seed
+        out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
     if not args.connect:  # an embedded simulator that stops answering will not come back
         plan = plan.model_copy(update={"resume_timeout_s": 0.0})
-    out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
     stop = threading.Event()
     with ExitStack() as stack:
         backend = None
         if not args.connect:
-            backend = BackendProcess(_serve_args(args, plan.rig, endpoint, plan.backend_seed))
+            backend = BackendProcess(_serve_args(sim_args, plan.rig, endpoint, seed))
             backend.start()
             stack.callback(backend.stop)
         predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
@@ -196,7 +271,7 @@ def run_campaign(args: argparse.Namespace) -> int:
             except BackendError as exc:
                 raise UserError(str(exc)) from None
         session = stack.enter_context(open_session(connect=[endpoint]))
-        seq = Sequencer(session, plan, cfg, predictions, stop)
+        seq = Sequencer(session, plan, cfg, predictions, stop, resume_from=resumed)
         try:
             plan_cost = seq.prepare()
         except (PlanError, NoReplyError) as exc:
@@ -205,6 +280,7 @@ def run_campaign(args: argparse.Namespace) -> int:
             print(line, file=sys.stderr)
         bar = tqdm(
             total=plan_cost.n_shots,
+            initial=seq.n_shots,
             unit="shot",
             file=sys.stderr,
             disable=args.no_progress,
@@ -220,9 +296,14 @@ def run_campaign(args: argparse.Namespace) -> int:
 
         seq.progress = progress
         with Recorder(out) as rec:
-            rec.write(
-                records.RUN_START, _run_start(plan, plan_text, cfg, endpoint, backend is not None)
-            )
+            if resumed is not None:
+                copied = copy_log(resumed.path, rec, skip={records.RUN_STOP})
+                rec.write(records.EVENTS, _resume_event(resumed, copied, seed))
+            else:
+                rec.write(
+                    records.RUN_START,
+                    _run_start(plan, plan_text, cfg, endpoint, backend is not None),
+                )
             try:
                 with _StopOnSigint(stop):
                     outcome = seq.run(rec)

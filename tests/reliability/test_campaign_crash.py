@@ -1,0 +1,97 @@
+"""SIGKILL the campaign process (sequencer and recorder) mid-write: the analysis reads every
+shot up to the last flushed chunk and says how many, ``gctl log recover`` writes a finished,
+indexed file, and ``gctl campaign run --resume`` completes the campaign with every planned shot
+exactly once."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+from mcap.reader import make_reader
+from reliability_procs import FAST_SIM, GCTL, gctl, write_plan
+
+from gctl.logfile import read_log
+from gctl.sequencer.plan import load_plan
+from gctl.sequencer.schedule import measurement_blocks, scan_blocks
+
+
+def wait_for_shots(path: Path, n: int, proc: subprocess.Popen[str], timeout_s: float) -> None:
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        assert proc.poll() is None, "the campaign ended before it was killed"
+        if path.exists() and path.stat().st_size > 0:
+            try:
+                if read_log(path).n_shots >= n:
+                    return
+            except ValueError:
+                pass  # nothing flushed yet
+        time.sleep(0.2)
+    raise AssertionError(f"fewer than {n} shots in {path} after {timeout_s} s")
+
+
+def test_killed_campaign_is_read_recovered_and_resumed(tmp_path: Path) -> None:
+    plan_path = write_plan(tmp_path, total=12000)
+    crashed = tmp_path / "crashed.mcap"
+    argv = [*GCTL, "campaign", "run", str(plan_path), "--out", str(crashed), *FAST_SIM]
+    proc = subprocess.Popen(
+        [*argv, "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
+    )
+    try:
+        wait_for_shots(crashed, 3000, proc, timeout_s=90)
+        children = [p for p in os.listdir("/proc") if p.isdigit() and _parent(p) == proc.pid]
+        proc.send_signal(signal.SIGKILL)
+        proc.wait(timeout=10)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    deadline = time.monotonic() + 15  # the orphaned backend sees its stdin close and exits
+    while any(os.path.exists(f"/proc/{c}") and _parent(c) != 0 for c in children):
+        assert time.monotonic() < deadline, "backend child still running"
+        time.sleep(0.1)
+    log = read_log(crashed)
+    assert log.truncated and log.run_stop is None
+    n_crashed = log.n_shots
+    assert 3000 <= n_crashed < 12000 + 900
+
+    analysis = gctl(["analyze", str(crashed), "--model-atoms", "500"])
+    assert analysis.returncode in (0, 1), analysis.stderr
+    assert f"recovered {n_crashed} shots up to the last complete chunk" in analysis.stderr
+    assert "Traceback" not in analysis.stderr
+
+    fixed = tmp_path / "fixed.mcap"
+    recovered = gctl(["log", "recover", str(crashed), str(fixed)])
+    assert recovered.returncode == 0, recovered.stderr
+    with fixed.open("rb") as f:
+        summary = make_reader(f).get_summary()
+    assert summary is not None and summary.statistics is not None
+    assert summary.chunk_indexes  # indexed
+    assert read_log(fixed).n_shots == n_crashed and not read_log(fixed).truncated
+
+    resumed = tmp_path / "resumed.mcap"
+    args = ["campaign", "run", "--resume", str(crashed), "--out", str(resumed), "--no-progress"]
+    done = gctl([*args, "--analysis-atoms", "500"], timeout=180)
+    assert done.returncode == 0, done.stderr
+    assert "G = " in done.stdout
+    full = read_log(resumed)
+    assert full.run_stop is not None and full.run_stop.status == "completed"
+    assert full.run_stop.n_shots == full.n_shots
+    plan, _ = load_plan(plan_path)
+    planned = [b.n_shots for b in scan_blocks(plan) + measurement_blocks(plan)]
+    ids = full.shots["shot_id"].tolist()
+    assert len(set(ids)) == len(ids) == sum(planned)
+    assert [int((full.shots["block"] == b.index).sum()) for b in full.blocks] == planned
+    assert set(log.shots["shot_id"].tolist()) <= set(ids)  # the crashed run's shots, copied
+    assert any(e.message.startswith(f"resumed from {crashed}") for e in full.events)
+
+
+def _parent(pid: str) -> int:
+    try:
+        stat = Path(f"/proc/{pid}/stat").read_text()
+    except OSError:
+        return 0
+    return int(stat.rsplit(")", 1)[1].split()[1])
