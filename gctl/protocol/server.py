@@ -132,5 +132,6 @@ class DeviceServer(Generic[M]):
         query.reply(query.key_expr, data)
 
     def _error(self, query: zenoh.Query, code: str, message: str, limit: str | None = None) -> None:
+        log.warning("%s: refused (%s): %s", self.device, code, message)
         reply = ErrorReply.model_validate({"code": code, "message": message, "limit": limit})
         query.reply_err(reply.model_dump_json())
