@@ -13,6 +13,7 @@ import sys
 import time
 from collections.abc import Sequence
 from types import TracebackType
+from typing import IO
 
 READY = "gctl-backend ready"
 
@@ -26,7 +27,11 @@ class BackendProcess:
     serves; leaving the block terminates it (SIGTERM, then SIGKILL after ``grace_s``)."""
 
     def __init__(
-        self, serve_args: Sequence[str], ready_timeout_s: float = 120.0, grace_s: float = 5.0
+        self,
+        serve_args: Sequence[str],
+        ready_timeout_s: float = 120.0,
+        grace_s: float = 5.0,
+        stderr: IO[str] | None = None,
     ) -> None:
         self.argv = [
             sys.executable,
@@ -39,6 +44,7 @@ class BackendProcess:
         ]
         self.ready_timeout_s = ready_timeout_s
         self.grace_s = grace_s
+        self.stderr = stderr  # None: the parent's
         self.proc: subprocess.Popen[str] | None = None
 
     def start(self) -> None:
@@ -46,6 +52,7 @@ class BackendProcess:
             self.argv,
             stdin=subprocess.PIPE,
             stdout=subprocess.PIPE,
+            stderr=self.stderr,
             text=True,
             start_new_session=True,
         )

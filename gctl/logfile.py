@@ -8,6 +8,7 @@ shots decoded in one JSON call. Imports neither the simulator nor the analysis.
 
 from __future__ import annotations
 
+import os
 import struct
 import types
 import typing
@@ -205,6 +206,7 @@ def iter_log(f: BinaryIO) -> Iterator[tuple[str, bytes, int, int]]:
     repeats what came before). Parsed directly: mcap's record objects cost ~15 us per message
     and index entry."""
     check_magic(f)
+    size = os.fstat(f.fileno()).st_size
     topics: dict[int, str] = {}
     while True:
         head = f.read(_RECORD_HEADER.size)
@@ -213,6 +215,8 @@ def iter_log(f: BinaryIO) -> Iterator[tuple[str, bytes, int, int]]:
         if len(head) < _RECORD_HEADER.size:
             raise EOFError("file ends inside a record header")
         opcode, length = _RECORD_HEADER.unpack(head)
+        if length > size - f.tell():  # a torn or corrupt length: never read past the end
+            raise EOFError(f"file ends inside a record ({length} bytes announced)")
         body = f.read(length)
         if len(body) < length:
             raise EOFError("file ends inside a record")

@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 SCHEMA_VERSION = 1
 KSign = Literal[1, -1]
+MAX_SHOT_ID = 2**63 - 1  # logged as int64
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
@@ -55,14 +56,14 @@ class ShotTrigger(Message):
     """Take one shot. ``k_sign`` overrides the Raman direction for this shot only (k reversal
     shot by shot without a Raman command in between); None keeps the Raman setting."""
 
-    shot_id: int = Field(ge=0)
+    shot_id: int = Field(ge=0, le=MAX_SHOT_ID)
     k_sign: KSign | None = None
 
 
 class ShotResult(Message):
     """One shot: both interferometers' normalized outputs and the state it was taken with."""
 
-    shot_id: int = Field(ge=0)
+    shot_id: int = Field(ge=0, le=MAX_SHOT_ID)
     timestamp_s: Finite = Field(ge=0, le=1e11, description="instrument time, Unix epoch")
     p_upper: Finite = Field(description="upper interferometer normalized output (population)")
     p_lower: Finite = Field(description="lower interferometer normalized output (population)")

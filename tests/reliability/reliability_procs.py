@@ -6,6 +6,7 @@ import subprocess
 import sys
 from collections.abc import Sequence
 from pathlib import Path
+from typing import IO
 
 from gctl.backend_process import BackendProcess
 
@@ -30,9 +31,9 @@ def write_plan(tmp_path: Path, total: int = 1600, extra: str = "") -> Path:
     return path
 
 
-def backend(endpoint: str, *extra: str) -> BackendProcess:
+def backend(endpoint: str, *extra: str, stderr: IO[str] | None = None) -> BackendProcess:
     """A started, serving simulated backend (stop() it)."""
-    b = BackendProcess(["--rig", "sim", "--listen", endpoint, *FAST_SIM, *extra])
+    b = BackendProcess(["--rig", "sim", "--listen", endpoint, *FAST_SIM, *extra], stderr=stderr)
     b.start()
     try:
         b.wait_ready()
