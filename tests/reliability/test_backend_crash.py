@@ -30,8 +30,11 @@ KILLS = [
 ]
 
 
-@pytest.mark.parametrize("kill_at", KILLS)
-def test_backend_killed(tmp_path: Path, kill_at: tuple[int, ...]) -> None:
+def run_with_kills(
+    tmp_path: Path, kill_at: tuple[int, ...], *restart_args: str
+) -> tuple[subprocess.CompletedProcess[str], list[float], Path]:
+    """A campaign (--connect) on a backend SIGKILLed and restarted (with ``restart_args``)
+    after each count of shots in ``kill_at``; returns the campaign, the kill times, the log."""
     endpoint = free_tcp_endpoint()
     plan_path = write_plan(tmp_path, total=1600, extra="resume_timeout_s = 60\n")
     log_path = tmp_path / "crash.mcap"
@@ -45,11 +48,11 @@ def test_backend_killed(tmp_path: Path, kill_at: tuple[int, ...]) -> None:
     kill_times: list[float] = []
     b = backend(endpoint, "--seed", "1")
     campaign = None
+    argv = [*GCTL, "campaign", "run", str(plan_path), "--connect", endpoint]
+    argv += ["--out", str(log_path), "--json", "--no-progress", "--analysis-atoms", "500"]
     try:
         with open_session(connect=[endpoint]) as session:
             sub = session.declare_subscriber(shots_key("sim"), count)
-            argv = [*GCTL, "campaign", "run", str(plan_path), "--connect", endpoint]
-            argv += ["--out", str(log_path), "--json", "--no-progress", "--analysis-atoms", "500"]
             campaign = subprocess.Popen(
                 argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True
             )
@@ -61,7 +64,7 @@ def test_backend_killed(tmp_path: Path, kill_at: tuple[int, ...]) -> None:
                 os.kill(b.pid, signal.SIGKILL)
                 kill_times.append(time.time())
                 b.stop()  # reap
-                b = backend(endpoint, "--seed", str(2 + n))
+                b = backend(endpoint, "--seed", str(2 + n), *restart_args)
             stdout, stderr = campaign.communicate(timeout=120)
             sub.undeclare()
     finally:
@@ -69,7 +72,16 @@ def test_backend_killed(tmp_path: Path, kill_at: tuple[int, ...]) -> None:
             campaign.kill()
             campaign.wait()
         b.stop()
-    assert campaign.returncode == 0, stderr
+    done = subprocess.CompletedProcess(argv, campaign.returncode, stdout, stderr)
+    return done, kill_times, log_path
+
+
+@pytest.mark.parametrize("kill_at", KILLS)
+def test_backend_killed(tmp_path: Path, kill_at: tuple[int, ...]) -> None:
+    done, kill_times, log_path = run_with_kills(tmp_path, kill_at)
+    stdout, stderr = done.stdout, done.stderr
+    plan_path = tmp_path / "plan.toml"
+    assert done.returncode == 0, stderr
     result = json.loads(stdout)
     assert result["status"] == "completed"
     assert result["analysis"]["G"] is not None
@@ -94,3 +106,21 @@ def test_backend_killed(tmp_path: Path, kill_at: tuple[int, ...]) -> None:
     # Device state re-applied after each restart: raman, coils and mass commanded again.
     states = [(t.old, t.new) for t in log.transitions]
     assert states.count(("running", "paused")) == len(kill_at) and states[-1] == ("running", "done")
+
+
+def test_limits_tightened_under_a_running_campaign(tmp_path: Path) -> None:
+    """The restarted backend allows less short-coil current than the plan needs: re-applying
+    the settings is refused naming the limit, the run stops with status fault, log closed."""
+    tight = ("--sim-set", "limits.coils.short_current_a.min=-0.001")
+    tight += ("--sim-set", "limits.coils.short_current_a.max=0.001")
+    done, _kills, log_path = run_with_kills(tmp_path, (500,), *tight)
+    assert done.returncode == 1, done.stderr
+    assert json.loads(done.stdout)["status"] == "fault"
+    assert "limit coils.short_current_a" in done.stderr
+    log = read_log(log_path)
+    assert not log.truncated and log.run_stop is not None and log.run_stop.status == "fault"
+    refused = [e for e in log.errors if e.error is not None]
+    assert len(refused) == 1 and refused[0].device == "coils"
+    assert refused[0].error.code == "limit" and refused[0].error.limit == "coils.short_current_a"
+    assert [e.kind for e in log.events][-1] == "fault"
+    assert log.transitions[-1].old == "paused" and log.transitions[-1].new == "failed"
