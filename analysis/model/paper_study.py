@@ -10,8 +10,9 @@ coil frame, so Phi_B stays the designed one while the gravity sees another z0.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -34,10 +35,11 @@ from analysis.model.paper_rows import (
     table1_rows,
     table4_rows,
 )
-from analysis.model.sensitivity import SensitivityStudy, sensitivity_study
+from analysis.model.sensitivity import SensitivityStudy, StudyPlan
 from analysis.model.table_files import plot_sensitivities, write_table
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
+from gctl.executor import Executor, InlineExecutor, Job, Progress
 
 
 def with_z0(cfg: ApparatusConfig, z0_m: float) -> ApparatusConfig:
@@ -68,10 +70,17 @@ class Optimization:
         }
 
 
+# The optimizers, in the order of Optimization's fields (each one job: 1-20 s).
+OPTIMIZERS = (design_gradiometer, optimize_short_length, optimize_short_position)
+
+
+def optimization_jobs(cfg: ApparatusConfig) -> list[Job[Any]]:
+    """One job per optimizer; ``Optimization(*results)`` assembles them."""
+    return [partial(f, cfg) for f in OPTIMIZERS]
+
+
 def optimize(cfg: ApparatusConfig) -> Optimization:
-    return Optimization(
-        design_gradiometer(cfg), optimize_short_length(cfg), optimize_short_position(cfg)
-    )
+    return Optimization(*(job() for job in optimization_jobs(cfg)))
 
 
 @dataclass(frozen=True)
@@ -93,24 +102,44 @@ class Sensitivities:
         return study_summary(self.phi_r, self.phi_b)
 
 
-def n_parameters(model: ApparatusModel) -> int:
-    """How many parameter studies ``sensitivities`` runs (for progress bars)."""
-    return len(paper_parameters(table_for(model))) + len(paper_parameters(3))
+@dataclass(frozen=True)
+class SensitivitiesPlan:
+    """Phi_r over the config's table of parameters and Phi_B over Table 3's, as jobs (Phi_B's
+    first: ~10x heavier, so workers finish together)."""
+
+    cfg: ApparatusConfig
+    phi_r_table: int  # 5 (Table 2 grid) or 6 (Table 3 grid)
+    phi_r: StudyPlan
+    phi_b: StudyPlan
+
+    @classmethod
+    def create(
+        cls, model: ApparatusModel, settings: MonteCarloSettings | None = None
+    ) -> SensitivitiesPlan:
+        grid = table_for(model)
+        phi_r = StudyPlan.create(model, paper_parameters(grid), settings)
+        phi_b = StudyPlan.create(model, paper_parameters(3), settings, magnetic=True)
+        return cls(model.cfg, 5 if grid == 2 else 6, phi_r, phi_b)
+
+    def jobs(self) -> list[Job[Any]]:
+        return [*self.phi_b.jobs(), *self.phi_r.jobs()]
+
+    def assemble(self, results: Sequence[Any]) -> Sensitivities:
+        n = len(self.phi_b.tasks)
+        phi_r, phi_b = self.phi_r.assemble(results[n:]), self.phi_b.assemble(results[:n])
+        return Sensitivities(self.cfg, self.phi_r_table, phi_r, phi_b)
 
 
 def sensitivities(
     model: ApparatusModel,
     settings: MonteCarloSettings | None = None,
-    progress: Callable[[int], object] | None = None,
+    progress: Progress | None = None,
+    executor: Executor | None = None,
 ) -> Sensitivities:
-    """Phi_r over the config's table of parameters, Phi_B over Table 3's."""
-    settings = settings or MonteCarloSettings()
-    grid = table_for(model)
-    phi_r = sensitivity_study(model, paper_parameters(grid), settings, progress=progress)
-    phi_b = sensitivity_study(
-        model, paper_parameters(3), settings, magnetic=True, progress=progress
-    )
-    return Sensitivities(model.cfg, 5 if grid == 2 else 6, phi_r, phi_b)
+    """Phi_r over the config's table of parameters, Phi_B over Table 3's, on ``executor``
+    (default: this process)."""
+    plan = SensitivitiesPlan.create(model, settings)
+    return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))
 
 
 @dataclass(frozen=True)

@@ -1,13 +1,19 @@
 """One-at-a-time sensitivity study of Phi_r and Phi_B (paper, "Results"; Tables 5-7).
 
 Each parameter takes its five values with the others at the config's centre. Common random
-numbers: one set of standard normals per cloud (montecarlo.standard_normals, moment-matched by
-default) serves every value of every parameter, so the five runs of a parameter differ only by
-the parameter and the sampling noise of max-minus-min largely cancels. Runs whose cloud is
-unchanged (the upper cloud while z_dw varies, the centre run of every parameter) are computed
-once.
+numbers: within one repetition, one set of standard normals per cloud (montecarlo.
+standard_normals, moment-matched by default) serves every value of every parameter, so the five
+runs of a parameter differ only by the parameter and the sampling noise of max-minus-min largely
+cancels. Repetition k draws from ``SeedSequence(seed).spawn(n_seeds)[k]``.
 
-Figures per parameter, from the five values x_k and the run means y_k (first seed):
+The study is split into jobs, one per (parameter, repetition) (``StudyPlan``), that run on any
+``gctl.executor.Executor``: a job carries its config as JSON (the worker's model is cached per
+process, ``montecarlo.model_for``) and its repetition's SeedSequence, so the figures do not
+depend on the executor or the number of workers. Cloud phases are cached per process, so runs
+whose cloud is unchanged (the upper cloud while z_dw varies, the centre run of every parameter)
+are computed once per worker.
+
+Figures per parameter, from the five values x_k and the run means y_k (first repetition):
 - max-minus-min of Phi_r (per compensation offset) and of Phi_B, in rad; / |Phi| gives G units;
 - the least-squares slope sum (x - xbar)(y - ybar) / sum (x - xbar)^2, rad per SI unit;
 - the relative G uncertainty |slope| * error / |Phi| for the stated parameter error;
@@ -20,8 +26,11 @@ Figures per parameter, from the five values x_k and the run means y_k (first see
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import threading
+from collections import OrderedDict
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from functools import partial
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,15 +40,19 @@ from analysis.model.montecarlo import (
     CloudPhases,
     Parameter,
     cloud_phases,
+    model_for,
     reference_detuning_hz,
     residual_per_atom,
+    share_model,
     signal_phase_rad,
     standard_normals,
 )
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import Clouds
+from gctl.executor import Executor, InlineExecutor, Job, Progress
 
 Array = NDArray[np.float64]
+PHASES_PER_PROCESS = 256  # cached cloud phases (~25 kB each at 1000 atoms)
 
 
 @dataclass(frozen=True)
@@ -96,12 +109,10 @@ def _slope(x: Array, y: Array) -> Array:
     return ((y - y.mean(axis=-1, keepdims=True)) * dx).sum(axis=-1) / (dx * dx).sum()
 
 
-def figures(x: Array, up: Array, dw: Array) -> Figures:
-    """Figures of per-atom phases ``up``, ``dw`` of shape (S, k, 5, N) (S seeds, the first
-    reported, all for the resolutions) against the values ``x`` (5,)."""
-    n_up, n_dw = up.shape[-1], dw.shape[-1]
-    mean = up.mean(axis=-1) - dw.mean(axis=-1)  # (S, k, 5)
-    se = np.sqrt(up[0].var(axis=-1, ddof=1) / n_up + dw[0].var(axis=-1, ddof=1) / n_dw)
+def figures(x: Array, mean: Array, se: Array) -> Figures:
+    """Figures of the upper-minus-lower run means ``mean`` (S, k, 5) of S repetitions (the
+    first reported, all for the resolutions) against the values ``x`` (5,); ``se`` (k, 5):
+    the first repetition's per-atom standard errors."""
     max_min = mean.max(axis=-1) - mean.min(axis=-1)  # (S, k)
     slope = _slope(x, mean)  # (S, k)
     return Figures(
@@ -116,6 +127,40 @@ def figures(x: Array, up: Array, dw: Array) -> Figures:
     )
 
 
+def _difference(up: Array, dw: Array) -> tuple[Array, Array]:
+    """Upper-minus-lower mean over the last axis and its standard error (independent atoms)."""
+    mean = up.mean(axis=-1) - dw.mean(axis=-1)
+    se = np.sqrt(up.var(axis=-1, ddof=1) / up.shape[-1] + dw.var(axis=-1, ddof=1) / dw.shape[-1])
+    return mean, se
+
+
+@dataclass(frozen=True)
+class StudyTask:
+    """One job: the five values of one parameter in one repetition."""
+
+    config_json: str  # ApparatusConfig.model_dump_json(): the model (cached per process)
+    parameter: Parameter
+    repetition: np.random.SeedSequence  # the repetition's common random numbers
+    settings: MonteCarloSettings
+    magnetic: bool
+    delta_nu0_hz: float
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """Upper-minus-lower run means and standard errors over the five values of one task."""
+
+    phi_r_mean_rad: Array  # (k, 5), k compensation offsets
+    phi_r_se_rad: Array  # (k, 5)
+    compensation_rad: Array  # (5,) Phi*_0 at the reference detuning
+    phi_b_mean_rad: Array | None  # (1, 5)
+    phi_b_se_rad: Array | None  # (1, 5)
+
+
+_phases: OrderedDict[tuple[object, ...], CloudPhases] = OrderedDict()
+_phases_lock = threading.Lock()
+
+
 def _cloud_key(cloud: Cloud, clouds: Clouds) -> tuple[object, ...]:
     """What the atoms of one cloud depend on (given the normals)."""
     off = clouds.upper if cloud == "upper" else clouds.lower
@@ -123,72 +168,133 @@ def _cloud_key(cloud: Cloud, clouds: Clouds) -> tuple[object, ...]:
     return (cloud, tuple(off.model_dump().values()), widths)
 
 
-class _Runner:
-    """Per-atom phases of one seed with common random numbers, cached per distinct cloud."""
+def _task_phases(task: StudyTask, model: ApparatusModel, clouds: Clouds) -> list[CloudPhases]:
+    """Upper and lower cloud phases of ``clouds`` with the task's normals, cached per process
+    (a pure function of the key, so the cache never changes a result)."""
+    s = task.settings
+    rep = task.repetition
+    base = (task.config_json, rep.entropy, rep.spawn_key, s.n_atoms, s.sampling)
+    base += (task.delta_nu0_hz, task.magnetic)
+    out = []
+    xi: dict[str, Array] = {}
+    for cloud in ("upper", "lower"):
+        key = (*base, _cloud_key(cloud, clouds))
+        with _phases_lock:
+            hit = _phases.get(key)
+            if hit is not None:
+                _phases.move_to_end(key)
+        if hit is None:
+            if not xi:
+                rng = np.random.default_rng(rep)
+                xi = {c: standard_normals(rng, s.n_atoms, s.sampling) for c in ("upper", "lower")}
+            hit = cloud_phases(model, cloud, xi[cloud], clouds, task.delta_nu0_hz, task.magnetic)
+            with _phases_lock:
+                _phases[key] = hit
+                while len(_phases) > PHASES_PER_PROCESS:
+                    _phases.popitem(last=False)
+        out.append(hit)
+    return out
 
-    def __init__(
-        self,
+
+def _magnetic(a: CloudPhases) -> Array:
+    assert a.magnetic_rad is not None
+    return a.magnetic_rad[None]
+
+
+def run_task(task: StudyTask) -> TaskResult:
+    """Phases of both clouds at each of the parameter's five values, reduced to run means."""
+    model = model_for(task.config_json)
+    base = model.cfg.clouds
+    offsets = task.settings.offsets_rel
+    pairs = [
+        _task_phases(task, model, task.parameter.clouds_at(base, st))
+        for st in task.parameter.steps_si
+    ]
+
+    def stack(fn: Callable[[CloudPhases], Array]) -> tuple[Array, Array]:
+        up = np.stack([fn(a) for a, _ in pairs], axis=-2)  # (k, 5, N)
+        dw = np.stack([fn(b) for _, b in pairs], axis=-2)
+        return _difference(up, dw)
+
+    phi_r, phi_r_se = stack(lambda a: residual_per_atom(a, offsets))
+    comp = np.array([a.compensation_rad.mean() - b.compensation_rad.mean() for a, b in pairs])
+    phi_b = phi_b_se = None
+    if task.magnetic:
+        phi_b, phi_b_se = stack(_magnetic)
+    return TaskResult(phi_r, phi_r_se, comp, phi_b, phi_b_se)
+
+
+@dataclass(frozen=True)
+class StudyPlan:
+    """A sensitivity study as jobs (parameter-major, repetitions inner) and their assembly."""
+
+    model: ApparatusModel
+    parameters: tuple[Parameter, ...]
+    settings: MonteCarloSettings
+    magnetic: bool
+    delta_nu0_hz: float
+    tasks: tuple[StudyTask, ...]
+
+    @classmethod
+    def create(
+        cls,
         model: ApparatusModel,
-        settings: MonteCarloSettings,
-        seed: int,
-        magnetic: bool,
-        delta_nu0_hz: float,
-    ) -> None:
-        self.model = model
-        self.magnetic = magnetic
-        self.delta_nu0_hz = delta_nu0_hz
-        rng = np.random.default_rng(seed)
-        n, how = settings.n_atoms, settings.sampling
-        self.xi = {c: standard_normals(rng, n, how) for c in ("upper", "lower")}
-        self._cache: dict[tuple[object, ...], CloudPhases] = {}
+        parameters: Iterable[Parameter],
+        settings: MonteCarloSettings | None = None,
+        magnetic: bool = False,
+    ) -> StudyPlan:
+        """Jobs for ``parameters`` over ``settings.n_seeds`` repetitions; ``magnetic`` adds
+        Phi_B (per-atom Zeeman phase; ~10x the cost of gravity)."""
+        settings = settings or MonteCarloSettings()
+        params = tuple(parameters)
+        nu0 = reference_detuning_hz(model)
+        key = share_model(model)
+        reps = np.random.SeedSequence(settings.seed).spawn(settings.n_seeds)
+        tasks = tuple(
+            StudyTask(key, p, rep, settings, magnetic, nu0) for p in params for rep in reps
+        )
+        return cls(model, params, settings, magnetic, nu0, tasks)
 
-    def phases(self, cloud: Cloud, clouds: Clouds) -> CloudPhases:
-        key = _cloud_key(cloud, clouds)
-        if key not in self._cache:
-            self._cache[key] = cloud_phases(
-                self.model, cloud, self.xi[cloud], clouds, self.delta_nu0_hz, self.magnetic
+    def jobs(self) -> list[Job[TaskResult]]:
+        return [partial(run_task, t) for t in self.tasks]
+
+    def assemble(self, results: Sequence[TaskResult]) -> SensitivityStudy:
+        """The study from the results of ``jobs()``, in job order."""
+        s = self.settings
+        base = self.model.cfg.clouds
+        rows = []
+        for i, p in enumerate(self.parameters):
+            res = results[i * s.n_seeds : (i + 1) * s.n_seeds]
+            x = p.values_si(base)
+            phi_b = None
+            if self.magnetic:
+                b_mean = np.stack([r.phi_b_mean_rad for r in res])  # type: ignore[misc]
+                phi_b = figures(x, b_mean, res[0].phi_b_se_rad)  # type: ignore[arg-type]
+            comp = res[0].compensation_rad
+            rows.append(
+                ParameterResult(
+                    name=p.name,
+                    unit=p.unit,
+                    values_si=x,
+                    error_si=s.errors.error_si(p.name),
+                    phi_r=figures(
+                        x, np.stack([r.phi_r_mean_rad for r in res]), res[0].phi_r_se_rad
+                    ),
+                    compensation_range_rad=float(comp.max() - comp.min()),
+                    phi_b=phi_b,
+                )
             )
-        return self._cache[key]
-
-
-def _parameter_result(
-    runners: list[_Runner], p: Parameter, settings: MonteCarloSettings
-) -> ParameterResult:
-    base = runners[0].model.cfg.clouds
-    variants = [p.clouds_at(base, step) for step in p.steps_si]
-    offsets = settings.offsets_rel
-    up = [[r.phases("upper", c) for c in variants] for r in runners]  # [seed][value]
-    dw = [[r.phases("lower", c) for c in variants] for r in runners]
-
-    def stack(per_seed: list[list[CloudPhases]], fn: Callable[[CloudPhases], Array]) -> Array:
-        return np.stack([np.stack([fn(a) for a in values], axis=-2) for values in per_seed])
-
-    def residual(a: CloudPhases) -> Array:
-        return residual_per_atom(a, offsets)
-
-    def magnetic(a: CloudPhases) -> Array:
-        assert a.magnetic_rad is not None
-        return a.magnetic_rad[None]
-
-    x = p.values_si(base)
-    comp = np.array(
-        [
-            a.compensation_rad.mean() - b.compensation_rad.mean()
-            for a, b in zip(up[0], dw[0], strict=True)
-        ]
-    )
-    phi_b = None
-    if runners[0].magnetic:
-        phi_b = figures(x, stack(up, magnetic), stack(dw, magnetic))
-    return ParameterResult(
-        name=p.name,
-        unit=p.unit,
-        values_si=x,
-        error_si=settings.errors.error_si(p.name),
-        phi_r=figures(x, stack(up, residual), stack(dw, residual)),
-        compensation_range_rad=float(comp.max() - comp.min()),
-        phi_b=phi_b,
-    )
+        return SensitivityStudy(
+            preset=self.model.cfg.name,
+            n_atoms=s.n_atoms,
+            seed=s.seed,
+            n_seeds=s.n_seeds,
+            sampling=s.sampling,
+            offsets_rel=tuple(s.offsets_rel),
+            delta_nu0_hz=self.delta_nu0_hz,
+            phi_rad=signal_phase_rad(self.model),
+            rows=tuple(rows),
+        )
 
 
 def sensitivity_study(
@@ -196,31 +302,11 @@ def sensitivity_study(
     parameters: Iterable[Parameter],
     settings: MonteCarloSettings | None = None,
     magnetic: bool = False,
-    progress: Callable[[int], object] | None = None,
+    progress: Progress | None = None,
+    executor: Executor | None = None,
 ) -> SensitivityStudy:
     """Vary each parameter over its values (others central) with common random numbers, for
-    ``settings.n_seeds`` seeds (the first reported, all for the resolutions).
-
-    ``magnetic`` adds Phi_B (per-atom Zeeman phase; ~10x the cost of gravity). ``progress`` is
-    called with 1 after each parameter (e.g. tqdm's ``update``).
-    """
-    settings = settings or MonteCarloSettings()
-    nu0 = reference_detuning_hz(model)
-    seeds = range(settings.seed, settings.seed + settings.n_seeds)
-    runners = [_Runner(model, settings, seed, magnetic, nu0) for seed in seeds]
-    rows = []
-    for p in parameters:
-        rows.append(_parameter_result(runners, p, settings))
-        if progress is not None:
-            progress(1)
-    return SensitivityStudy(
-        preset=model.cfg.name,
-        n_atoms=settings.n_atoms,
-        seed=settings.seed,
-        n_seeds=settings.n_seeds,
-        sampling=settings.sampling,
-        offsets_rel=tuple(settings.offsets_rel),
-        delta_nu0_hz=nu0,
-        phi_rad=signal_phase_rad(model),
-        rows=tuple(rows),
-    )
+    ``settings.n_seeds`` repetitions (the first reported, all for the resolutions), on
+    ``executor`` (default: this process); ``progress(done, total)`` after each job."""
+    plan = StudyPlan.create(model, parameters, settings, magnetic)
+    return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))

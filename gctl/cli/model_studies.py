@@ -1,4 +1,5 @@
-"""`gctl model optimize | tables | paper-report`: the paper's optimizations and Monte Carlo.
+"""`gctl model optimize | tables | paper-report | sweep`: the paper's optimizations and Monte
+Carlo studies, on a local process pool or a Dask cluster (gctl.executor).
 
 Registered by gctl.cli.model (``register(msub)``); heavy imports happen inside the commands.
 """
@@ -6,12 +7,12 @@ Registered by gctl.cli.model (``register(msub)``); heavy imports happen inside t
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 from typing import Any
 
 from pydantic import ValidationError
 
+from gctl.cli import model_sweep
 from gctl.cli.common import (
     UserError,
     add_config_options,
@@ -19,6 +20,7 @@ from gctl.cli.common import (
     apparatus_from_args,
     print_json,
 )
+from gctl.cli.execution import add_executor_options, executor_from_args, progress_bar
 
 
 def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -37,6 +39,7 @@ def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     add_config_options(tab)
     add_json_option(tab)
     _add_mc_options(tab)
+    add_executor_options(tab)
     tab.add_argument("--out", type=Path, metavar="DIR", help="write the tables into DIR")
     tab.add_argument(
         "--z0",
@@ -52,8 +55,11 @@ def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
         help="both presets at both z0: tables into DIR/tables and DIR/paper-comparison.md",
     )
     _add_mc_options(rep)
+    add_executor_options(rep)
     rep.add_argument("--out", type=Path, default=Path("docs"), metavar="DIR")
     rep.set_defaults(func=cmd_paper_report)
+
+    model_sweep.register(msub)
 
 
 def _add_mc_options(p: argparse.ArgumentParser) -> None:
@@ -100,38 +106,47 @@ def cmd_optimize(args: argparse.Namespace) -> int:
 
 
 def run_tables(
-    cfg: Any, settings: Any, z0: str, label: str, optimization: Any | None = None
+    cfg: Any,
+    settings: Any,
+    z0: str,
+    label: str,
+    executor: Any,
+    optimization: Any | None = None,
 ) -> Any:
-    """Optimizers (unless given), then the Monte Carlo at the config's or the stationary z0,
-    with progress bars on stderr."""
-    from tqdm import tqdm
-
+    """Optimizers (unless given) and the Monte Carlo at the config's or the stationary z0, as
+    one batch of jobs on ``executor`` (two for the stationary z0, which needs the optimizer
+    first), with progress bars on stderr."""
     from analysis.model.apparatus import ApparatusModel
     from analysis.model.paper_study import (
+        Optimization,
         PaperTables,
-        n_parameters,
-        optimize,
-        sensitivities,
+        SensitivitiesPlan,
+        optimization_jobs,
         with_z0,
     )
 
-    if optimization is None:
-        with tqdm(total=1, desc=f"{label}: optimizers", file=sys.stderr, leave=False) as bar:
-            optimization = optimize(cfg)
-            bar.update(1)
+    jobs = [] if optimization is not None else optimization_jobs(cfg)
     if z0 == "stationary":
+        if optimization is None:
+            with progress_bar(f"{label}: optimizers") as bar:
+                optimization = Optimization(*executor.map(jobs, bar))
+            jobs = []
         cfg = with_z0(cfg, optimization.design.z0_at_config.z0_m)
-    model = ApparatusModel(cfg)
-    with tqdm(total=n_parameters(model), desc=f"{label}: Monte Carlo", file=sys.stderr) as bar:
-        sens = sensitivities(model, settings, progress=bar.update)
-    return PaperTables(cfg, optimization, sens)
+    plan = SensitivitiesPlan.create(ApparatusModel(cfg), settings)
+    what = "optimizers + Monte Carlo" if jobs else "Monte Carlo"
+    with progress_bar(f"{label}: {what}") as bar:
+        results = executor.map([*jobs, *plan.jobs()], bar)
+    optimization = optimization or Optimization(*results[: len(jobs)])
+    return PaperTables(cfg, optimization, plan.assemble(results[len(jobs) :]))
 
 
 def cmd_tables(args: argparse.Namespace) -> int:
     from analysis.model.paper_study import write_tables
 
     cfg = apparatus_from_args(args)
-    result = run_tables(cfg, _settings(args), args.z0, cfg.name)
+    settings = _settings(args)
+    with executor_from_args(args) as executor:
+        result = run_tables(cfg, settings, args.z0, cfg.name, executor)
     paths = write_tables(result, args.out) if args.out is not None else []
     if args.json:
         print_json({**result.as_dict(), "files": [str(p) for p in paths]})
@@ -163,13 +178,14 @@ def cmd_paper_report(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     results = {}
-    for preset in ("config1", "config2"):
-        cfg = load_apparatus(preset)
-        first = run_tables(cfg, settings, "config", f"{preset} (config z0)")
-        results[(preset, "config")] = first
-        results[(preset, "stationary")] = run_tables(
-            cfg, settings, "stationary", f"{preset} (stationary z0)", first.optimization
-        )
+    with executor_from_args(args) as ex:
+        for preset in ("config1", "config2"):
+            cfg = load_apparatus(preset)
+            first = run_tables(cfg, settings, "config", f"{preset} (config z0)", ex)
+            results[(preset, "config")] = first
+            results[(preset, "stationary")] = run_tables(
+                cfg, settings, "stationary", f"{preset} (stationary z0)", ex, first.optimization
+            )
     for p in write_report(results, settings, args.out):
         print(p)
     return 0

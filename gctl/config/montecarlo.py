@@ -45,7 +45,9 @@ class MonteCarloSettings(Strict):
     """How a sensitivity study is run."""
 
     n_atoms: int = Field(1000, ge=2, le=1_000_000, description="atoms per cloud (paper: 1000)")
-    seed: int = Field(0, ge=0, description="seed of the first set of standard normals")
+    seed: int = Field(
+        0, ge=0, description="root seed: repetition k uses SeedSequence(seed).spawn(n_seeds)[k]"
+    )
     sampling: Literal["plain", "matched"] = Field(
         "matched",
         description="plain: independent normals; matched: antithetic, moment-matched normals "
@@ -55,7 +57,7 @@ class MonteCarloSettings(Strict):
         4,
         ge=2,
         le=100,
-        description="independent repetitions (seeds seed, seed+1, ...): their spread is the "
+        description="independent repetitions (spawned from seed): their spread is the "
         "resolution of every figure; the figures themselves are those of the first seed",
     )
     offsets_rel: tuple[float, ...] = Field(

@@ -1,0 +1,173 @@
+"""Run independent jobs in this process, on a local process pool, or on a Dask cluster.
+
+A job is a picklable zero-argument callable (``functools.partial`` of a module-level function);
+``Executor.map(jobs)`` returns the results in job order whatever the order of completion, and
+reports each completion to a progress callback. Jobs must not depend on where they run: random
+streams travel inside the job (a ``numpy.random.SeedSequence`` spawned per task), so results are
+identical for every executor and number of workers.
+
+- ``InlineExecutor``: in this process, one job after the other (``--workers 1``).
+- ``PoolExecutor``: ``concurrent.futures.ProcessPoolExecutor`` with spawned workers that ignore
+  Ctrl-C (the parent cancels the queued jobs and waits for the running ones).
+- ``DaskExecutor``: a ``distributed.Client`` on a scheduler address, or on a ``LocalCluster``
+  of single-threaded worker processes on loopback that it starts and shuts down.
+
+Every executor is a context manager; leaving it shuts its workers (and any cluster it started)
+down on every exit path.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+from abc import ABC, abstractmethod
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from multiprocessing import get_context
+from types import TracebackType
+from typing import Any, Literal, TypeVar
+
+R = TypeVar("R")
+Job = Callable[[], R]
+Progress = Callable[[int, int], object]  # (jobs done, jobs in all)
+ExecutorKind = Literal["local", "dask-local"]
+
+
+def cpu_count() -> int:
+    """CPUs this process may run on."""
+    return len(os.sched_getaffinity(0))
+
+
+class Executor(ABC):
+    """Runs jobs and yields their results as they complete."""
+
+    workers: int
+
+    @abstractmethod
+    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
+        """(index, result) of each job as it completes; unfinished jobs are cancelled when the
+        iteration stops early."""
+
+    def map(self, jobs: Sequence[Job[R]], progress: Progress | None = None) -> list[R]:
+        """Results in job order; ``progress(done, total)`` after each completion."""
+        results: dict[int, R] = {}
+        for done, (i, result) in enumerate(self.completed(jobs), 1):
+            results[i] = result
+            if progress is not None:
+                progress(done, len(jobs))
+        return [results[i] for i in range(len(jobs))]
+
+    @abstractmethod
+    def close(self) -> None:
+        """Shut the workers down (idempotent)."""
+
+    def __enter__(self) -> Executor:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+
+class InlineExecutor(Executor):
+    """Every job in this process, in order."""
+
+    workers = 1
+
+    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
+        for i, job in enumerate(jobs):
+            yield i, job()
+
+    def close(self) -> None:
+        """Nothing to shut down."""
+
+
+def _ignore_sigint() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+class PoolExecutor(Executor):
+    """A pool of ``workers`` spawned processes (each keeps its own model cache)."""
+
+    def __init__(self, workers: int) -> None:
+        if workers < 1:
+            raise ValueError(f"workers must be >= 1 (got {workers})")
+        self.workers = workers
+        self._pool = ProcessPoolExecutor(
+            workers, mp_context=get_context("spawn"), initializer=_ignore_sigint
+        )
+
+    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
+        futures: dict[Future[R], int] = {self._pool.submit(job): i for i, job in enumerate(jobs)}
+        try:
+            for future in as_completed(futures):
+                yield futures[future], future.result()
+        finally:
+            for future in futures:
+                future.cancel()
+
+    def close(self) -> None:
+        self._pool.shutdown(wait=True, cancel_futures=True)
+
+
+class DaskExecutor(Executor):
+    """Jobs on a Dask cluster: the one at ``scheduler`` (``tcp://HOST:PORT``), or a
+    ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 started here."""
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None) -> None:
+        from distributed import Client, LocalCluster
+
+        self._cluster: Any = None
+        if scheduler is None:
+            self._cluster = LocalCluster(
+                n_workers=workers or cpu_count(),
+                threads_per_worker=1,
+                processes=True,
+                host="127.0.0.1",
+                dashboard_address=None,
+                silence_logs=logging.WARNING,
+            )
+        self._client: Any = None
+        try:
+            self._client = Client(self._cluster or scheduler, timeout=10)
+            self.workers = sum(self._client.nthreads().values())
+        except BaseException:
+            self.close()
+            raise
+
+    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
+        from distributed import as_completed as dask_completed
+
+        futures = [self._client.submit(job, pure=False) for job in jobs]
+        index = {f.key: i for i, f in enumerate(futures)}
+        try:
+            for future in dask_completed(futures):
+                yield index[future.key], future.result()
+        finally:
+            self._client.cancel(futures)
+
+    def close(self) -> None:
+        try:
+            if self._client is not None:
+                self._client.close()
+        finally:
+            if self._cluster is not None:
+                self._cluster.close()
+
+
+def make_executor(
+    kind: ExecutorKind = "local", workers: int | None = None, scheduler: str | None = None
+) -> Executor:
+    """The executor the CLI options ask for: a Dask client on ``scheduler`` if given, else a
+    local pool (inline for one worker) or a Dask LocalCluster of ``workers`` (default: CPUs)."""
+    if scheduler is not None:
+        return DaskExecutor(scheduler)
+    n = workers or cpu_count()
+    if kind == "dask-local":
+        return DaskExecutor(workers=n)
+    return InlineExecutor() if n == 1 else PoolExecutor(n)
