@@ -1,0 +1,68 @@
+"""``gctl router``: a Zenoh router for a multi-host lab (docs/deployment.md).
+
+No ``zenohd`` is packaged for this platform, so the router is this process: the Zenoh runtime
+of eclipse-zenoh with ``mode: "router"`` (NOTES-zenoh-mcap.md), scouting off, listening only on
+the given endpoints. Nodes (``gctl backend serve``, lab drivers, ``gctl campaign run``) reach
+each other through it with ``--connect ENDPOINT``. Stops on SIGINT or SIGTERM (or stdin closing),
+the session closed on every path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import signal
+import sys
+import threading
+
+from gctl.cli.common import UserError
+from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint, session_config
+
+READY = "gctl-router ready"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = subparsers.add_parser(
+        "router",
+        help="run a Zenoh router that nodes on other hosts --connect to",
+        description=__doc__.splitlines()[0] if __doc__ else None,
+    )
+    p.add_argument(
+        "--listen",
+        action="append",
+        metavar="ENDPOINT",
+        help=f"endpoint to listen on, e.g. tcp/192.168.1.10:7447 (repeatable; default "
+        f"{DEFAULT_ENDPOINT}: this host only)",
+    )
+    p.add_argument(
+        "--exit-on-stdin-eof",
+        action="store_true",
+        help="stop when stdin closes (a parent process holding the pipe has exited)",
+    )
+    p.set_defaults(func=run_router)
+
+
+def run_router(args: argparse.Namespace) -> int:
+    import zenoh
+
+    try:
+        listen = [check_endpoint(e) for e in (args.listen or [DEFAULT_ENDPOINT])]
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    conf = session_config(listen=listen)
+    conf.insert_json5("mode", '"router"')
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    if args.exit_on_stdin_eof:
+        threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+    try:
+        session = zenoh.open(conf)
+    except zenoh.ZError as exc:
+        raise UserError(f"cannot start the router on {', '.join(listen)}: {exc}") from None
+    try:
+        print(f"{READY} listen={json.dumps(listen)} zid={session.zid()}", flush=True)
+        stop.wait()
+    finally:
+        session.close()
+    return 0
