@@ -48,6 +48,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_config_options(run)
     run.add_argument("--out", metavar="LOG.mcap", help="log file (default campaign-<time>.mcap)")
     run.add_argument("--connect", metavar="ENDPOINT", help="use a rig already running there")
+    run.add_argument(
+        "--zenoh-config",
+        metavar="FILE.json5",
+        help="Zenoh config of the sequencer's session (e.g. usrpwd credentials, access control; "
+        "docs/reliability.md); endpoints and scouting stay as gctl sets them",
+    )
     run.add_argument("--shots", type=int, metavar="N", help="measurement shots (plan override)")
     run.add_argument("--seed", type=int, metavar="S", help="embedded simulator's noise seed")
     run.add_argument(
@@ -270,7 +276,12 @@ def run_campaign(args: argparse.Namespace) -> int:
                 backend.wait_ready()
             except BackendError as exc:
                 raise UserError(str(exc)) from None
-        session = stack.enter_context(open_session(connect=[endpoint]))
+        try:
+            session = stack.enter_context(
+                open_session(connect=[endpoint], config_file=args.zenoh_config)
+            )
+        except ValueError as exc:
+            raise UserError(str(exc)) from None
         seq = Sequencer(session, plan, cfg, predictions, stop, resume_from=resumed)
         try:
             plan_cost = seq.prepare()

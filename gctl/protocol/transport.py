@@ -11,6 +11,7 @@ import re
 import socket
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
+from pathlib import Path
 
 import zenoh
 
@@ -26,11 +27,24 @@ def check_endpoint(endpoint: str) -> str:
 
 
 def session_config(
-    listen: Sequence[str] = (), connect: Sequence[str] = (), lease_ms: int | None = None
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    lease_ms: int | None = None,
+    config_file: Path | str | None = None,
 ) -> zenoh.Config:
     """Peer-mode config with only the given endpoints. ``lease_ms`` (on the node whose
-    liveliness others watch) bounds how long a hung node keeps its token."""
-    conf = zenoh.Config()
+    liveliness others watch) bounds how long a hung node keeps its token. ``config_file``: a
+    Zenoh JSON5 file (e.g. ``transport/auth/usrpwd`` and ``access_control``, docs/reliability.md)
+    the settings above are applied on top of; ValueError names a file Zenoh refuses."""
+    if config_file is None:
+        conf = zenoh.Config()
+    else:
+        try:
+            conf = zenoh.Config.from_json5(Path(config_file).read_text("utf-8"))
+        except OSError as exc:
+            raise ValueError(f"cannot read Zenoh config {config_file}: {exc.strerror}") from None
+        except zenoh.ZError as exc:
+            raise ValueError(f"Zenoh config {config_file}: {exc}") from None
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
@@ -46,10 +60,13 @@ def session_config(
 
 @contextmanager
 def open_session(
-    listen: Sequence[str] = (), connect: Sequence[str] = (), lease_ms: int | None = None
+    listen: Sequence[str] = (),
+    connect: Sequence[str] = (),
+    lease_ms: int | None = None,
+    config_file: Path | str | None = None,
 ) -> Iterator[zenoh.Session]:
     """A Zenoh session that is closed on every exit path (an open one hangs interpreter exit)."""
-    session = zenoh.open(session_config(listen, connect, lease_ms))
+    session = zenoh.open(session_config(listen, connect, lease_ms, config_file))
     try:
         yield session
     finally:

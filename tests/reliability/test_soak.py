@@ -1,0 +1,103 @@
+"""Soak: a long campaign (10^6 shots; GCTL_SOAK_SHOTS overrides) end to end, memory of the
+sequencer/recorder and of the backend sampled over time: no growth, no shot lost.
+
+    GCTL_SOAK_SHOTS=1000000 bin/test -m slow tests/reliability/test_soak.py -s
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+from reliability_procs import FAST_SIM, GCTL
+
+from gctl.logfile import read_log
+
+SHOTS = int(os.environ.get("GCTL_SOAK_SHOTS", "1000000"))
+PLAN = """
+name = "soak"
+model_atoms = 300
+window = 64
+[scan]
+enabled = false
+[measurement]
+shots_per_block = 1000
+total_shots = {total}
+"""
+
+
+def rss_mb(pid: int) -> float:
+    try:
+        for line in Path(f"/proc/{pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+    except OSError:
+        pass
+    return float("nan")
+
+
+def children(pid: int) -> list[int]:
+    out = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                stat = (entry / "stat").read_text()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(entry.name))
+    return out
+
+
+@pytest.mark.slow
+def test_soak(tmp_path: Path) -> None:
+    plan = tmp_path / "soak.toml"
+    plan.write_text(PLAN.format(total=SHOTS))
+    log_path = tmp_path / "soak.mcap"
+    argv = [*GCTL, "campaign", "run", str(plan), "--out", str(log_path), *FAST_SIM]
+    argv += ["--no-progress", "--json", "--analysis-atoms", "300"]
+    budget_s = 120 + SHOTS / 1000  # bounded: at least 1000 shots/s expected
+    t0 = time.monotonic()
+    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    samples: list[tuple[float, float, float, int]] = []  # t, sequencer MB, backend MB, log bytes
+    try:
+        while proc.poll() is None:
+            assert time.monotonic() - t0 < budget_s, "soak over its time budget"
+            kids = children(proc.pid)
+            size = log_path.stat().st_size if log_path.exists() else 0
+            samples.append(
+                (time.monotonic() - t0, rss_mb(proc.pid), rss_mb(kids[0]) if kids else 0.0, size)
+            )
+            time.sleep(2.0)
+        stdout, stderr = proc.communicate(timeout=budget_s)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 0, stderr
+    log = read_log(log_path)
+    lost = SHOTS - log.n_shots
+    ids = log.shots["shot_id"]
+    running = [s for s in samples if s[2] > 0 and s[3] > 0]  # backend up, shots being logged
+    report = {
+        "shots": SHOTS,
+        "logged": log.n_shots,
+        "lost": lost,
+        "duplicates": int(ids.size - len(set(ids.tolist()))),
+        "wall_s": round(time.monotonic() - t0, 1),
+        "memory_mb": [(round(t), round(a, 1), round(b, 1), n) for t, a, b, n in running],
+    }
+    print(json.dumps(report))
+    (tmp_path / "soak.json").write_text(json.dumps(report))
+    assert lost == 0 and report["duplicates"] == 0
+    assert json.loads(stdout)["status"] == "completed"
+    # No growth: the last quarter of the run holds at most 20 MB more than the second one.
+    quarter = max(len(running) // 4, 1)
+    for col in (1, 2):
+        early = max(s[col] for s in running[quarter : 2 * quarter] or running[:1])
+        late = max(s[col] for s in running[-quarter:])
+        assert late <= early + 20, (col, early, late)
