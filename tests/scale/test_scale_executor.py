@@ -1,0 +1,89 @@
+"""Executors: the same results, bit for bit, inline, on a process pool and on a 2-worker Dask
+LocalCluster (sensitivity tables and sweeps); job order, progress, and clean shutdown."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from functools import partial
+
+import numpy as np
+import pytest
+
+from analysis.model.apparatus import ApparatusModel
+from analysis.model.paper_study import Sensitivities, sensitivities
+from analysis.model.sweep import Axis, Sweep, SweepSettings
+from gctl.config.montecarlo import MonteCarloSettings
+from gctl.executor import DaskExecutor, Executor, InlineExecutor, PoolExecutor
+
+SETTINGS = MonteCarloSettings(n_atoms=60, n_seeds=2)
+
+
+@pytest.fixture(scope="module")
+def pool() -> Iterator[Executor]:
+    with PoolExecutor(2) as ex:
+        yield ex
+
+
+@pytest.fixture(scope="module")
+def dask() -> Iterator[Executor]:
+    with DaskExecutor(workers=2) as ex:
+        assert ex.workers == 2
+        yield ex
+
+
+def _square(x: int) -> int:
+    return x * x
+
+
+def test_results_in_job_order_with_progress(pool: Executor) -> None:
+    calls: list[tuple[int, int]] = []
+    jobs = [partial(_square, i) for i in range(7)]
+    assert pool.map(jobs, lambda done, total: calls.append((done, total))) == [
+        i * i for i in range(7)
+    ]
+    assert calls == [(k, 7) for k in range(1, 8)]
+    assert InlineExecutor().map(jobs) == [i * i for i in range(7)]
+
+
+def _figures_bytes(s: Sensitivities) -> bytes:
+    """Every array of every Figures of both studies."""
+    figs = [f for r in s.phi_r.rows + s.phi_b.rows for f in (r.phi_r, r.phi_b) if f is not None]
+    return b"".join(a.tobytes() for f in figs for a in vars(f).values())
+
+
+def test_tables_identical_on_every_executor(
+    model2: ApparatusModel, pool: Executor, dask: Executor
+) -> None:
+    """Phi_r (Table 6) and Phi_B (Table 7) rows, and the raw figures, bit for bit."""
+    ref, *others = (
+        sensitivities(model2, SETTINGS, executor=ex) for ex in (InlineExecutor(), pool, dask)
+    )
+    for other in others:
+        assert other.rows() == ref.rows()
+        assert _figures_bytes(other) == _figures_bytes(ref)
+
+
+def test_repetitions_do_not_depend_on_their_number(model2: ApparatusModel) -> None:
+    """Streams are spawned per repetition: a third repetition leaves the first two alone."""
+    two = sensitivities(model2, SETTINGS).phi_r.rows[0].phi_r
+    three = sensitivities(model2, SETTINGS.model_copy(update={"n_seeds": 3})).phi_r.rows[0].phi_r
+    assert two is not None and three is not None
+    assert np.array_equal(two.mean_rad, three.mean_rad)
+
+
+def test_sweep_identical_on_every_executor(
+    model2: ApparatusModel, pool: Executor, dask: Executor
+) -> None:
+    """The same rows for any chunking and any executor."""
+    axes = [Axis.parse("clouds.upper.z_m=-1e-4:1e-4:2"), Axis.parse("clouds.sigma_r_m=2e-3:4e-3:3")]
+    settings = SweepSettings(n_atoms=40, seed=3)
+    tables = []
+    for ex, chunk in ((InlineExecutor(), 6), (pool, 1), (dask, 4)):
+        sweep = Sweep.create(model2.cfg, axes, settings=settings, chunk_size=chunk)
+        rows: dict[int, tuple[float, ...]] = {}
+        for cols in ex.map([job for _, job in sweep.jobs()]):
+            for k, point in enumerate(cols["point"]):
+                rows[point] = tuple(v[k] for name, v in cols.items() if name != "task")
+        tables.append(rows)
+    assert len(tables[0]) == 6
+    assert tables[1] == tables[0] and tables[2] == tables[0]
