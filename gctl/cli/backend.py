@@ -70,6 +70,11 @@ def add_node_options(parser: argparse.ArgumentParser) -> None:
         "--connect", metavar="ENDPOINT", help="join the node or router listening there"
     )
     parser.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh JSON5 config (authentication, access control; docs/reliability.md)",
+    )
+    parser.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
         help="stop when stdin closes (a parent process holding the pipe has exited)",
@@ -130,12 +135,23 @@ def sim_node_from_args(args: argparse.Namespace, rig: str, devices: list[Device]
 
 
 def run_serve(args: argparse.Namespace) -> int:
-    from gctl.drivers.kit import run_node
-
     devices = parse_devices(args.devices)
     rig, listen, connect = node_endpoints(args)
-    run_node(sim_node_from_args(args, rig, devices), listen, connect, args.exit_on_stdin_eof)
+    node = sim_node_from_args(args, rig, devices)
+    serve_node(node, listen, connect, args)
     return 0
+
+
+def serve_node(
+    node: DriverNode, listen: list[str], connect: list[str], args: argparse.Namespace
+) -> None:
+    """Run ``node`` with the options of ``add_node_options``; a bad Zenoh config is one line."""
+    from gctl.drivers.kit import run_node
+
+    try:
+        run_node(node, listen, connect, args.exit_on_stdin_eof, args.zenoh_config)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
 
 
 def run_check(args: argparse.Namespace) -> int:

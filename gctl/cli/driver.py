@@ -16,6 +16,7 @@ from gctl.cli.backend import (
     add_sim_options,
     node_endpoints,
     parse_devices,
+    serve_node,
     sim_node_from_args,
 )
 from gctl.cli.common import UserError, add_json_option
@@ -65,7 +66,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def run_serve(args: argparse.Namespace) -> int:
     from gctl.config.loader import ConfigError
-    from gctl.drivers.kit import DriverNode, run_node
+    from gctl.drivers.kit import DriverNode
 
     rig, listen, connect = node_endpoints(args)
     spec = BUILTIN.get(args.driver, args.driver)
@@ -89,7 +90,7 @@ def run_serve(args: argparse.Namespace) -> int:
             for driver in drivers:
                 driver.close()
             raise UserError(str(exc)) from None
-    run_node(node, listen, connect, args.exit_on_stdin_eof)
+    serve_node(node, listen, connect, args)
     return 0
 
 

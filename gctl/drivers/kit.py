@@ -17,6 +17,7 @@ import sys
 import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import ClassVar, Generic, TypeVar
 
 import zenoh
@@ -145,10 +146,13 @@ class _Served:
         return result
 
 
-def node_session_config(listen: Sequence[str], connect: Sequence[str]) -> zenoh.Config:
+def node_session_config(
+    listen: Sequence[str], connect: Sequence[str], config_file: Path | str | None = None
+) -> zenoh.Config:
     """A node that listens is a Zenoh router, so that nodes of other processes can join it
-    (peers do not forward between peers); a node that connects is a client of one."""
-    conf = session_config(listen, connect, lease_ms=LEASE_MS)
+    (peers do not forward between peers); a node that connects is a client of one.
+    ``config_file``: a Zenoh JSON5 file (authentication, access control: docs/reliability.md)."""
+    conf = session_config(listen, connect, lease_ms=LEASE_MS, config_file=config_file)
     conf.insert_json5("mode", '"router"' if listen else '"client"')
     return conf
 
@@ -170,12 +174,13 @@ class DriverNode:
         connect: Sequence[str],
         stop: threading.Event,
         on_ready: Callable[[], None] = lambda: None,
+        config_file: Path | str | None = None,
     ) -> None:
         """Open the session, serve, and on every exit path undeclare everything, close the
         drivers and the session (an open session hangs the interpreter at exit)."""
         served: list[_Served] = []
         try:
-            with zenoh.open(node_session_config(listen, connect)) as session:
+            with zenoh.open(node_session_config(listen, connect, config_file)) as session:
                 try:
                     for driver in self.drivers:
                         driver.start(session, self.rig)
@@ -212,6 +217,7 @@ def run_node(
     listen: Sequence[str],
     connect: Sequence[str],
     exit_on_stdin_eof: bool = False,
+    config_file: Path | str | None = None,
 ) -> None:
     """Serve until SIGINT or SIGTERM (or stdin closing); print the ready line when serving."""
     stop = threading.Event()
@@ -225,7 +231,7 @@ def run_node(
     def ready() -> None:
         print(f"{READY} rig={node.rig} {where} devices={devices}", flush=True)
 
-    node.serve(listen, connect, stop, ready)
+    node.serve(listen, connect, stop, ready, config_file)
 
 
 def _stop_on_eof(stop: threading.Event) -> None:

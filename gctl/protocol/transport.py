@@ -44,7 +44,7 @@ def session_config(
         except OSError as exc:
             raise ValueError(f"cannot read Zenoh config {config_file}: {exc.strerror}") from None
         except zenoh.ZError as exc:
-            raise ValueError(f"Zenoh config {config_file}: {exc}") from None
+            raise ValueError(f"Zenoh config {config_file}: {' '.join(str(exc).split())}") from None
     conf.insert_json5("mode", '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -23,6 +24,14 @@ shots_per_point = 150
 shots_per_block = 100
 total_shots = {total}
 """
+
+
+def client_config(tmp: Path, user: str, password: str) -> Path:
+    """A Zenoh JSON5 file with ``user``'s usrpwd credentials."""
+    path = tmp / f"{user}-{password}.json5"
+    auth = {"user": user, "password": password}
+    path.write_text(json.dumps({"transport": {"auth": {"usrpwd": auth}}}))
+    return path
 
 
 def write_plan(tmp_path: Path, total: int = 1600, extra: str = "") -> Path:

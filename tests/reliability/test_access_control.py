@@ -13,17 +13,11 @@ from pathlib import Path
 
 import pytest
 import zenoh
+from reliability_procs import client_config
 
 from gctl.protocol.transport import free_tcp_endpoint, open_session
 
 HERE = Path(__file__).parent
-
-
-def client_config(tmp: Path, user: str, password: str) -> Path:
-    path = tmp / f"{user}-{password}.json5"
-    auth = {"user": user, "password": password}
-    path.write_text(json.dumps({"transport": {"auth": {"usrpwd": auth}}}))
-    return path
 
 
 def test_only_the_sequencer_commands(tmp_path: Path) -> None:
