@@ -8,7 +8,8 @@ identical for every executor and number of workers.
 
 - ``InlineExecutor``: in this process, one job after the other (``--workers 1``).
 - ``PoolExecutor``: ``concurrent.futures.ProcessPoolExecutor`` with spawned workers that ignore
-  Ctrl-C (the parent cancels the queued jobs and waits for the running ones).
+  Ctrl-C (the parent cancels the queued jobs and waits for the running ones) and exit when the
+  parent dies.
 - ``DaskExecutor``: a ``distributed.Client`` on a scheduler address, or on a ``LocalCluster``
   of single-threaded worker processes on loopback that it starts and shuts down.
 
@@ -18,13 +19,15 @@ down on every exit path.
 
 from __future__ import annotations
 
+import importlib
 import logging
 import os
 import signal
+import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
-from multiprocessing import get_context
+from multiprocessing import get_context, parent_process
 from types import TracebackType
 from typing import Any, Literal, TypeVar
 
@@ -87,20 +90,33 @@ class InlineExecutor(Executor):
         """Nothing to shut down."""
 
 
-def _ignore_sigint() -> None:
+def _worker_init(preload: Sequence[str]) -> None:
+    """Import ``preload``; Ctrl-C is the parent's to handle; a worker whose parent died (even
+    by SIGKILL) exits."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    parent = parent_process()
+    if parent is not None:
+        threading.Thread(target=lambda: (parent.join(), os._exit(1)), daemon=True).start()
+    for module in preload:
+        importlib.import_module(module)
 
 
 class PoolExecutor(Executor):
-    """A pool of ``workers`` spawned processes (each keeps its own model cache)."""
+    """A pool of ``workers`` spawned processes (each keeps its own model cache), started at
+    once so that they import ``preload`` while the parent prepares the jobs."""
 
-    def __init__(self, workers: int) -> None:
+    def __init__(self, workers: int, preload: Sequence[str] = ()) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1 (got {workers})")
         self.workers = workers
         self._pool = ProcessPoolExecutor(
-            workers, mp_context=get_context("spawn"), initializer=_ignore_sigint
+            workers,
+            mp_context=get_context("spawn"),
+            initializer=_worker_init,
+            initargs=(tuple(preload),),
         )
+        for _ in range(workers):  # each submit to a busy pool spawns a worker
+            self._pool.submit(int)
 
     def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
         futures: dict[Future[R], int] = {self._pool.submit(job): i for i, job in enumerate(jobs)}
@@ -161,13 +177,17 @@ class DaskExecutor(Executor):
 
 
 def make_executor(
-    kind: ExecutorKind = "local", workers: int | None = None, scheduler: str | None = None
+    kind: ExecutorKind = "local",
+    workers: int | None = None,
+    scheduler: str | None = None,
+    preload: Sequence[str] = (),
 ) -> Executor:
     """The executor the CLI options ask for: a Dask client on ``scheduler`` if given, else a
-    local pool (inline for one worker) or a Dask LocalCluster of ``workers`` (default: CPUs)."""
+    local pool (inline for one worker; its workers import ``preload`` at start) or a Dask
+    LocalCluster of ``workers`` (default: CPUs)."""
     if scheduler is not None:
         return DaskExecutor(scheduler)
     n = workers or cpu_count()
     if kind == "dask-local":
         return DaskExecutor(workers=n)
-    return InlineExecutor() if n == 1 else PoolExecutor(n)
+    return InlineExecutor() if n == 1 else PoolExecutor(n, preload)

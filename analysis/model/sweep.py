@@ -24,7 +24,6 @@ from typing import Any, Literal
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import qmc
 
 from analysis.model.montecarlo import (
     Sampling,
@@ -80,6 +79,8 @@ def factorial(axes: Sequence[Axis]) -> Array:
 
 def latin_hypercube(axes: Sequence[Axis], samples: int, seed: int) -> Array:
     """``samples`` points of a Latin hypercube over the axes' ranges, shape (samples, d)."""
+    from scipy.stats import qmc  # 2 s to import: only where a design is made
+
     if samples < 1:
         raise ValueError(f"a Latin-hypercube design needs --samples >= 1 (got {samples})")
     rng = np.random.default_rng(np.random.SeedSequence(seed))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
@@ -32,8 +32,9 @@ def add_executor_options(p: argparse.ArgumentParser) -> None:
 
 
 @contextmanager
-def executor_from_args(args: argparse.Namespace) -> Iterator[Any]:
-    """The executor of --executor/--workers/--scheduler, shut down on every exit path."""
+def executor_from_args(args: argparse.Namespace, preload: Sequence[str] = ()) -> Iterator[Any]:
+    """The executor of --executor/--workers/--scheduler (local workers import ``preload`` as
+    they start), shut down on every exit path."""
     from gctl.executor import make_executor
 
     if args.workers is not None and args.workers < 1:
@@ -41,7 +42,7 @@ def executor_from_args(args: argparse.Namespace) -> Iterator[Any]:
     if args.scheduler is not None and (args.workers is not None or args.executor != "local"):
         raise UserError("--scheduler uses the cluster's workers: drop --workers and --executor")
     try:
-        executor = make_executor(args.executor, args.workers, args.scheduler)
+        executor = make_executor(args.executor, args.workers, args.scheduler, preload)
     except OSError as exc:
         raise UserError(f"cannot reach the Dask scheduler {args.scheduler}: {exc}") from None
     with executor:

@@ -22,6 +22,8 @@ from gctl.cli.common import (
 )
 from gctl.cli.execution import add_executor_options, executor_from_args, progress_bar
 
+PRELOAD = ("analysis.model.paper_study",)  # what the workers need, imported as they start
+
 
 def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     opt = msub.add_parser(
@@ -145,7 +147,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
 
     cfg = apparatus_from_args(args)
     settings = _settings(args)
-    with executor_from_args(args) as executor:
+    with executor_from_args(args, PRELOAD) as executor:
         result = run_tables(cfg, settings, args.z0, cfg.name, executor)
     paths = write_tables(result, args.out) if args.out is not None else []
     if args.json:
@@ -178,7 +180,7 @@ def cmd_paper_report(args: argparse.Namespace) -> int:
 
     settings = _settings(args)
     results = {}
-    with executor_from_args(args) as ex:
+    with executor_from_args(args, PRELOAD) as ex:
         for preset in ("config1", "config2"):
             cfg = load_apparatus(preset)
             first = run_tables(cfg, settings, "config", f"{preset} (config z0)", ex)

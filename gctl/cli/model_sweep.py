@@ -68,7 +68,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     resumed = store.done()
     jobs = sweep.jobs(resumed)
-    with executor_from_args(args) as executor, progress_bar(f"{cfg.name}: sweep") as bar:
+    with (
+        executor_from_args(args, ("analysis.model.sweep",)) as executor,
+        progress_bar(f"{cfg.name}: sweep") as bar,
+    ):
         bar(len(resumed), sweep.n_chunks)
         for done, (i, columns) in enumerate(executor.completed([job for _, job in jobs]), 1):
             store.write(jobs[i][0], columns)
