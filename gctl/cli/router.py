@@ -2,9 +2,10 @@
 
 No ``zenohd`` is packaged for this platform, so the router is this process: the Zenoh runtime
 of eclipse-zenoh with ``mode: "router"`` (NOTES-zenoh-mcap.md), scouting off, listening only on
-the given endpoints. Nodes (``gctl backend serve``, lab drivers, ``gctl campaign run``) reach
-each other through it with ``--connect ENDPOINT``. Stops on SIGINT or SIGTERM (or stdin closing),
-the session closed on every path.
+the given endpoints, with ``--zenoh-config`` for authentication and access control. Nodes
+(``gctl backend serve``, lab drivers, ``gctl campaign run``) reach each other through it with
+``--connect ENDPOINT``. Stops on SIGINT or SIGTERM (or stdin closing), the session closed on
+every path.
 """
 
 from __future__ import annotations
@@ -35,6 +36,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         f"{DEFAULT_ENDPOINT}: this host only)",
     )
     p.add_argument(
+        "--zenoh-config",
+        metavar="FILE.json5",
+        help="Zenoh config applied under gctl's endpoints and mode: the lab's usrpwd dictionary "
+        "and access_control rules (docs/reliability.md, docs/deployment.md)",
+    )
+    p.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
         help="stop when stdin closes (a parent process holding the pipe has exited)",
@@ -47,9 +54,9 @@ def run_router(args: argparse.Namespace) -> int:
 
     try:
         listen = [check_endpoint(e) for e in (args.listen or [DEFAULT_ENDPOINT])]
+        conf = session_config(listen=listen, config_file=args.zenoh_config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    conf = session_config(listen=listen)
     conf.insert_json5("mode", '"router"')
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
