@@ -7,7 +7,8 @@ the ellipse phases is (the Earth's field and Phi_B are common and cancel)
 
 where <.> is the cloud average (upper minus lower) computed by the model at the logged apparatus
 config with G0 = constants.G_m3_kg_s2. So G = -G0 D / S0, with the statistical uncertainty of D
-and a systematic budget: for each cloud parameter p with a stated uncertainty sigma_p,
+and a systematic budget: for each cloud parameter p with a stated uncertainty sigma_p
+(gctl.config.montecarlo.ParameterErrors, shared with the sensitivity study),
 dG/G = dM/dp sigma_p / S0, where M is the model's full far-minus-close phase at the campaign's
 detunings (source plus compensation, both depend on the clouds).
 
@@ -26,26 +27,28 @@ import numpy as np
 from pydantic import Field
 
 from analysis.model.apparatus import ApparatusModel, Cloud, Position
+from analysis.model.montecarlo import TARGETS, Parameter
+from gctl.config.montecarlo import ParameterErrors
 from gctl.config.schema import ApparatusConfig, Clouds, Strict
 
 CODATA_2022_G = 6.67430e-11
 CODATA_2022_G_REL_STD = 2.2e-5
 
 
-class ParameterUncertainties(Strict):
-    """Stated standard uncertainties of the cloud parameters (both clouds unless named)."""
-
-    x_m: float = Field(0.5e-3, ge=0, description="horizontal barycentre, both clouds")
-    y_m: float = Field(0.5e-3, ge=0)
-    z_upper_m: float = Field(0.1e-3, ge=0, description="upper-cloud start height")
-    z_lower_m: float = Field(0.1e-3, ge=0, description="lower-cloud start height")
-    vx_m_s: float = Field(0.5e-3, ge=0)
-    vy_m_s: float = Field(0.5e-3, ge=0)
-    vz_m_s: float = Field(0.1e-3, ge=0, description="launch velocity, both clouds")
-    sigma_r_m: float = Field(0.2e-3, ge=0)
-    sigma_z_m: float = Field(0.1e-3, ge=0)
-    sigma_vr_m_s: float = Field(3e-3, ge=0, description="paper: 3 mm/s (Prevedelli 2014)")
-    sigma_vz_m_s: float = Field(0.1e-3, ge=0)
+# Cloud parameters of the systematic budget (Table 2 names; analysis.model.montecarlo.TARGETS).
+BUDGET_PARAMETERS = (
+    "x",
+    "y",
+    "z_dw",
+    "z_up",
+    "v_x",
+    "v_y",
+    "v_z",
+    "sigma_r",
+    "sigma_z",
+    "sigma_vr",
+    "sigma_vz",
+)
 
 
 class AnalysisSettings(Strict):
@@ -55,30 +58,18 @@ class AnalysisSettings(Strict):
     )
     seed: int = Field(0, ge=0)
     systematics: bool = Field(True, description="compute the systematic budget (slower)")
-    uncertainties: ParameterUncertainties = ParameterUncertainties()
+    uncertainties: ParameterErrors = ParameterErrors()
 
 
 def with_parameter(clouds: Clouds, name: str, delta: float) -> Clouds:
-    """``clouds`` with parameter ``name`` (a ParameterUncertainties field) shifted by delta."""
-    if name.startswith("sigma_"):
-        return clouds.model_copy(update={name: getattr(clouds, name) + delta})
-    if name in ("z_upper_m", "z_lower_m"):
-        which = "upper" if name == "z_upper_m" else "lower"
-        off = getattr(clouds, which)
-        return clouds.model_copy(update={which: off.model_copy(update={"z_m": off.z_m + delta})})
-    up, lo = clouds.upper, clouds.lower
-    return clouds.model_copy(
-        update={
-            "upper": up.model_copy(update={name: getattr(up, name) + delta}),
-            "lower": lo.model_copy(update={name: getattr(lo, name) + delta}),
-        }
-    )
+    """``clouds`` with the Table-2 parameter ``name`` moved by ``delta`` (SI)."""
+    return Parameter(name, "mm", (), TARGETS[name]).clouds_at(clouds, delta)
 
 
 def _step(name: str) -> float:
     """Finite-difference step: small against the scale of the phase's curvature, large against
-    round-off (phases ~1 rad, resolved to ~1e-13)."""
-    return 1e-5 if name.endswith("_m") else 1e-4
+    round-off (phases ~1 rad, resolved to ~1e-13): 10 um for lengths, 0.1 mm/s for speeds."""
+    return 1e-4 if name.startswith("v_") or name in ("sigma_vr", "sigma_vz") else 1e-5
 
 
 @lru_cache(maxsize=4)
@@ -151,12 +142,12 @@ class CampaignModel:
         return self.model(k).compensation_per_hz_rad() * detuning_hz
 
     def parameter_slopes(self, k: int, nu_close_hz: float, nu_far_hz: float) -> dict[str, float]:
-        """dM/dp (rad per unit of p) for every ParameterUncertainties field, central differences
-        with common random numbers."""
+        """dM/dp (rad per SI unit of p) for every budget parameter, central differences with
+        common random numbers."""
         base = self.cfg.clouds
         n = self.settings.budget_atoms
         out = {}
-        for name in ParameterUncertainties.model_fields:
+        for name in BUDGET_PARAMETERS:
             h = _step(name)
             plus, minus = (
                 self.far_minus_close_rad(
@@ -236,9 +227,9 @@ def extract_g(
     # systematic: the same cloud parameters act on every k direction; G is the weighted mean,
     # so its sensitivity is the weighted mean of the per-k sensitivities (relative, per unit)
     lines = []
-    for n in ParameterUncertainties.model_fields if slopes else ():
+    for n in BUDGET_PARAMETERS if slopes else ():
         rel_per_unit = sum(slopes[k][n] * weights[k] for k in slopes) / wsum
-        sigma = getattr(unc, n)
+        sigma = unc.error_si(n)
         lines.append(BudgetLine(n, sigma, rel_per_unit, abs(rel_per_unit * sigma)))
     sys_rel = math.sqrt(sum(line.g_rel**2 for line in lines))
     return GResult(
