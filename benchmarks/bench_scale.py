@@ -2,13 +2,13 @@
 and a 5^5 factorial sweep that is killed and resumed.
 
 Run: .venv/bin/python benchmarks/bench_scale.py [--preset config2] [--atoms 1000] [--seeds 4]
-     [--sweep-atoms 1000] [--kill-after 40] [--no-sweep]
+     [--sweep-atoms 1000] [--kill-at 60] [--no-sweep]
 Tables: the whole command (optimizers and Monte Carlo, executor start-up included) for one
 configuration; scaling efficiency = T(1 worker) / (2 T(2 workers)), target >= 80 %; the three
 results must be identical bit for bit. Sweep: `gctl model sweep` over five cloud fields, 5 values
-each (3125 points, 1000 atoms per cloud, 2 workers), SIGKILLed after --kill-after seconds, then
-run again: it resumes from the fragments written and completes. On a shared 2-core machine the
-figures vary by +-20 % with the load.
+each (3125 points, 1000 atoms per cloud, 2 workers, 125 fragments), SIGKILLed once --kill-at
+fragments are written, then run again: it resumes from the fragments written and completes. On
+a shared 2-core machine the figures depend on the other jobs (the load average is printed).
 """
 
 from __future__ import annotations
@@ -65,16 +65,18 @@ def time_tables(preset: str, settings: MonteCarloSettings) -> None:
     print(f"  load average at the end: {os.getloadavg()[0]:.1f} (other jobs share the CPUs)")
 
 
-def sweep(atoms: int, kill_after_s: float) -> None:
+def sweep(atoms: int, kill_at: int) -> None:
     out = Path(tempfile.mkdtemp(prefix="bench-sweep-")) / "sweep.parquet"
     argv = [GCTL, "model", "sweep", "--preset", "config2", "--atoms", str(atoms), "--workers", "2"]
     argv += [a for axis in AXES for a in ("--grid", axis)] + ["--out", str(out), "--json"]
     t0 = time.perf_counter()
     proc = subprocess.Popen(argv, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        proc.wait(timeout=kill_after_s)
-    except subprocess.TimeoutExpired:
-        os.kill(proc.pid, signal.SIGKILL)  # the workers see their parent gone and exit
+        while proc.poll() is None and len(list(out.glob("part-*.parquet"))) < kill_at:
+            time.sleep(0.05)
+    finally:
+        if proc.poll() is None:
+            os.kill(proc.pid, signal.SIGKILL)  # the pool's workers see their parent gone, exit
         proc.wait()
     t1 = time.perf_counter()
     killed = len(list(out.glob("part-*.parquet")))
@@ -83,8 +85,8 @@ def sweep(atoms: int, kill_after_s: float) -> None:
     summary = json.loads(done.stdout)
     rows = pq.read_table(out).num_rows
     print(
-        f"Sweep 5^5 = {summary['points']} points at {atoms} atoms/cloud, 2 workers: killed after "
-        f"{t1 - t0:.0f} s with {killed}/{summary['fragments']} fragments, resumed "
+        f"Sweep 5^5 = {summary['points']} points at {atoms} atoms/cloud, 2 workers: SIGKILLed "
+        f"after {t1 - t0:.0f} s with {killed}/{summary['fragments']} fragments, resumed "
         f"({summary['resumed']} skipped, {summary['computed']} computed) in {t2 - t1:.0f} s; "
         f"{rows} rows, {rows / (t2 - t0):.0f} points/s overall; {out}"
     )
@@ -96,12 +98,12 @@ def main() -> None:
     parser.add_argument("--atoms", type=int, default=1000)
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--sweep-atoms", type=int, default=1000)
-    parser.add_argument("--kill-after", type=float, default=40.0)
+    parser.add_argument("--kill-at", type=int, default=60, help="fragments before the kill")
     parser.add_argument("--no-sweep", action="store_true")
     args = parser.parse_args()
     time_tables(args.preset, MonteCarloSettings(n_atoms=args.atoms, n_seeds=args.seeds))
     if not args.no_sweep:
-        sweep(args.sweep_atoms, args.kill_after)
+        sweep(args.sweep_atoms, args.kill_at)
 
 
 if __name__ == "__main__":
