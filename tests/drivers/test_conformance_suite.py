@@ -52,6 +52,9 @@ def test_stop_and_restart(split_rig: str, coils: str) -> None:
     with open_session(connect=[split_rig]) as session:
         rig = RigClient(session, "sim")
         with nodes(driver(COIL_DRIVERS[coils], split_rig)) as (node,):
+            deadline = time.monotonic() + 3  # the token reaches this session a moment later
+            while name not in _tokens(session) and time.monotonic() < deadline:
+                time.sleep(0.05)
             assert name in _tokens(session)
             rig.command("coils", want, CoilSettings)
             assert node.stop() == 0  # SIGTERM: a clean shutdown
