@@ -1,8 +1,8 @@
 """Compiled hot loop: the gravity phase of many atoms through a FieldMap (numba).
 
-Same quantity as ``interferometer.potential_phase_rad(FieldMap, ...)`` (the numpy path, kept as
-the readable reference and tested against this one), fused into one pass per atom so that no
-(atoms x nodes) temporaries are built.
+Same quantity as ``interferometer.potential_phase_rad(FieldMap, ...)`` (the numpy Clenshaw
+path, kept as the readable reference and tested against this one), fused into one pass per atom
+so that no (atoms x nodes) temporaries are built.
 """
 
 from __future__ import annotations
@@ -21,21 +21,20 @@ Array = NDArray[np.float64]
 
 @njit(cache=True, nogil=True)
 def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-untyped-def]
+    """sum_n a_n r^(2n) P_n,s(u): Horner in the local coordinate u of segment s."""
     n_seg = coef.shape[1]
     t = (z - z_min) / seg_m
     if t < -1e-9 or t > n_seg + 1e-9:
         return np.nan
     s = min(max(int(np.floor(t)), 0), n_seg - 1)
     u = 2.0 * (t - s) - 1.0
-    two_u = 2.0 * u
     total = 0.0
     r2n = 1.0
     for n in range(coef.shape[0]):
-        b1 = 0.0
-        b2 = 0.0
-        for j in range(n_terms[n] - 1, 0, -1):
-            b1, b2 = coef[n, s, j] + two_u * b1 - b2, b1
-        total += a_n[n] * r2n * (coef[n, s, 0] + u * b1 - b2)
+        p = 0.0
+        for j in range(n_terms[n] - 1, -1, -1):
+            p = p * u + coef[n, s, j]
+        total += a_n[n] * r2n * p
         r2n *= r2
     return total
 
@@ -68,7 +67,9 @@ class CompiledFieldMap:
         width = max(c.shape[1] for c in fmap.coefficients)
         self.coef = np.zeros((n_orders, n_seg, width))
         for n, c in enumerate(fmap.coefficients):
-            self.coef[n, :, : c.shape[1]] = c
+            # Chebyshev -> power series in u on each segment (degree <= ~8 on [-1, 1]: the
+            # conversion costs a few ulps), evaluated by Horner's rule in the kernel
+            self.coef[n, :, : c.shape[1]] = [np.polynomial.chebyshev.cheb2poly(row) for row in c]
         self.n_terms = np.array([c.shape[1] for c in fmap.coefficients], dtype=np.int64)
         self.a_n = np.array([(-1.0) ** n / (4.0**n * factorial(n) ** 2) for n in range(n_orders)])
 
