@@ -46,12 +46,14 @@ def time_tables(preset: str, settings: MonteCarloSettings) -> None:
     cfg = load_apparatus(preset)
     runs = {"1 local worker": ("local", 1), "2 local workers": ("local", 2)}
     runs["2 Dask workers"] = ("dask-local", 2)
-    seconds, tables = {}, {}
+    seconds, startup, tables = {}, {}, {}
     for label, (kind, workers) in runs.items():
         t0 = time.perf_counter()
         with make_executor(kind, workers) as ex, contextlib.redirect_stderr(io.StringIO()):
+            t1 = time.perf_counter()
             tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
-        seconds[label] = time.perf_counter() - t0
+        seconds[label] = time.perf_counter() - t1
+        startup[label] = t1 - t0
     one = seconds["1 local worker"]
     print(f"Tables 1, 4, {6 if preset == 'config2' else 5}, 7 for {preset} "
           f"({settings.n_atoms} atoms/cloud, {settings.n_seeds} seeds):")  # fmt: skip
@@ -60,6 +62,7 @@ def time_tables(preset: str, settings: MonteCarloSettings) -> None:
     print(
         "  " + "  ".join(f"{one / (2 * s) if '2' in k else 1.0:15.0%} " for k, s in seconds.items())
     )
+    print("  " + "  ".join(f"{s:9.1f}s start" for s in startup.values()) + "  (not in the above)")
     same = all(t == tables["1 local worker"] for t in tables.values())
     print(f"  scaling efficiency at 2 workers (target >= 80 %); results identical: {same}")
     print(f"  load average at the end: {os.getloadavg()[0]:.1f} (other jobs share the CPUs)")
