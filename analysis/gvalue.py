@@ -12,9 +12,10 @@ and a systematic budget: for each cloud parameter p with a stated uncertainty si
 dG/G = dM/dp sigma_p / S0, where M is the model's full far-minus-close phase at the campaign's
 detunings (source plus compensation, both depend on the clouds).
 
-Model cloud averages use antithetic pairs of Gaussian atoms (xi, -xi): every term linear in the
-atom coordinates cancels exactly, which removes most of the Monte Carlo noise, and the same
-standard normals for every parameter value (common random numbers).
+Model cloud averages use moment-matched antithetic Gaussian atoms
+(analysis.model.montecarlo.standard_normals): every term linear in the atom coordinates cancels
+exactly and the sample covariance is the identity, which removes most of the Monte Carlo noise;
+the same normals serve every parameter value (common random numbers).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numpy as np
 from pydantic import Field
 
 from analysis.model.apparatus import ApparatusModel, Cloud, Position
-from analysis.model.montecarlo import TARGETS, Parameter
+from analysis.model.montecarlo import TARGETS, Parameter, standard_normals
 from gctl.config.montecarlo import ParameterErrors
 from gctl.config.schema import ApparatusConfig, Clouds, Strict
 
@@ -36,6 +37,7 @@ CODATA_2022_G_REL_STD = 2.2e-5
 
 
 # Cloud parameters of the systematic budget (Table 2 names; analysis.model.montecarlo.TARGETS).
+CLOUDS: tuple[Cloud, Cloud] = ("upper", "lower")
 BUDGET_PARAMETERS = (
     "x",
     "y",
@@ -85,14 +87,15 @@ class CampaignModel:
         self.cfg = cfg
         self.settings = settings
         self._base = _model_for(cfg.model_dump_json())
-        rng = np.random.default_rng(settings.seed)
-        n = max(settings.model_atoms, settings.budget_atoms) // 2
-        self._half = {c: rng.standard_normal((6, n)) for c in ("upper", "lower")}
+        self._cache: dict[tuple[Cloud, int], np.ndarray] = {}
 
     def _normals(self, cloud: Cloud, n_atoms: int) -> np.ndarray:
-        """Antithetic standard normals (xi, -xi) for ``n_atoms`` atoms."""
-        xi = self._half[cloud][:, : n_atoms // 2]
-        return np.concatenate([xi, -xi], axis=1)
+        """Moment-matched antithetic standard normals for ``n_atoms`` atoms of ``cloud``."""
+        key = (cloud, n_atoms - n_atoms % 2)
+        if key not in self._cache:
+            seed = (self.settings.seed, CLOUDS.index(cloud), key[1])
+            self._cache[key] = standard_normals(np.random.default_rng(seed), key[1], "matched")
+        return self._cache[key]
 
     def model(self, k_sign: int) -> ApparatusModel:
         return self._base.for_k_sign(k_sign)

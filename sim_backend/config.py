@@ -90,9 +90,11 @@ class Table(Section):
     reference the table is checked against, and the benchmark's naive baseline)."""
 
     mode: Literal["table", "per_shot"] = "table"
-    n_atoms: int = Field(4000, ge=1, le=1_000_000)
+    n_atoms: int = Field(
+        4000, ge=12, le=1_000_000, multiple_of=2, description="atoms per cloud (antithetic pairs)"
+    )
     n_atoms_magnetic: int = Field(
-        200, ge=1, le=1_000_000, description="atoms for the (costly, smooth) magnetic term"
+        200, ge=12, le=1_000_000, multiple_of=2, description="atoms for the smooth magnetic term"
     )
     step_position_m: float = Field(1e-4, gt=0, le=1e-2)
     step_velocity_m_s: float = Field(1e-4, gt=0, le=1e-2)

@@ -19,6 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.model.apparatus import ApparatusModel
+from analysis.model.montecarlo import standard_normals
 from analysis.model.trajectories import Atoms
 from gctl.config.schema import ApparatusConfig, Clouds, Coils
 from sim_backend.config import Table
@@ -110,11 +111,15 @@ class PhaseTable:
     def __init__(self, physics: Physics, table: Table, rng: np.random.Generator) -> None:
         self.physics = physics
         self.table = table
-        # Fixed standard normals: every state and every finite difference uses the same atoms.
+        # Fixed standard normals: every state and every finite difference uses the same atoms,
+        # moment-matched antithetic pairs (terms linear in the atom coordinates cancel exactly,
+        # so the table's cloud means carry almost no sampling error).
         sizes = {"gravity": table.n_atoms, "compensation": table.n_atoms}
         self._sizes = sizes | {"magnetic": table.n_atoms_magnetic}
         self._normals = {
-            (c, n): rng.standard_normal((6, n)) for c in CLOUDS for n in set(self._sizes.values())
+            (c, n): standard_normals(rng, n, "matched")
+            for c in CLOUDS
+            for n in sorted(set(self._sizes.values()))
         }
         self._terms: dict[Component, tuple[Array, Array]] = {}
         self._states: dict[State, tuple[Array, Array]] = {}

@@ -118,7 +118,7 @@ def test_liveliness_token_follows_the_process() -> None:
                 "--sim-set",
                 "table.n_atoms=20",
                 "--sim-set",
-                "table.n_atoms_magnetic=5",
+                "table.n_atoms_magnetic=12",
             ]
         )
         with backend:
