@@ -10,6 +10,8 @@ import threading
 import time
 from pathlib import Path
 
+from proc_utils import children
+
 from analysis.ellipse import fit_ellipse
 from gctl.logfile import read_log
 
@@ -86,19 +88,6 @@ def test_bad_plan_is_one_line(tmp_path: Path) -> None:
     assert done.stderr.count("\n") == 1 and "measurement.pattern" in done.stderr
 
 
-def _children(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(entry.name))
-    return out
-
-
 def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
     out = tmp_path / "log.mcap"
     argv = [GCTL, "campaign", "run", str(write_plan(tmp_path)), "--shots", "1000000"]
@@ -122,8 +111,8 @@ def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
     reader.start()
     try:
         assert seen.wait(60), "".join(err)
-        children = _children(proc.pid)
-        assert children, "the backend child should be running"
+        kids = children(proc.pid)
+        assert kids, "the backend child should be running"
         time.sleep(0.5)
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=60)
@@ -136,7 +125,7 @@ def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
     reader.join(timeout=5)
     assert proc.returncode == 130, "".join(err)
     assert "stopping after the shots in flight" in "".join(err)
-    for child in children:
+    for child in kids:
         assert not os.path.exists(f"/proc/{child}"), "backend child not reaped"
     log = read_log(out)
     assert not log.truncated

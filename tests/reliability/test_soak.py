@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 import pytest
+from proc_utils import children
 from reliability_procs import FAST_SIM, GCTL
 
 from gctl.logfile import read_log
@@ -38,19 +39,6 @@ def rss_mb(pid: int) -> float:
     except OSError:
         pass
     return float("nan")
-
-
-def children(pid: int) -> list[int]:
-    out = []
-    for entry in Path("/proc").iterdir():
-        if entry.name.isdigit():
-            try:
-                stat = (entry / "stat").read_text()
-            except OSError:
-                continue
-            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
-                out.append(int(entry.name))
-    return out
 
 
 @pytest.mark.slow
