@@ -10,7 +10,7 @@ from contextlib import contextmanager
 
 from gctl.backend_process import READY
 
-FAST_SIM = ["--sim-set", "table.n_atoms=100", "--sim-set", "table.n_atoms_magnetic=10"]
+FAST_SIM = ["--sim-set", "table.n_atoms=100", "--sim-set", "table.n_atoms_magnetic=12"]
 SCPI_SIM = ["--driver-set", "visa_library=@sim"]
 COIL_DRIVERS = {"sim": ["sim:coils"], "scpi": ["scpi-coils", *SCPI_SIM]}
 
