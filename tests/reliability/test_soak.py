@@ -17,6 +17,7 @@ from proc_utils import children
 from reliability_procs import FAST_SIM, GCTL
 
 from gctl.logfile import read_log
+from gctl.protocol.client import DEFAULT_TIMEOUTS_S
 
 SHOTS = int(os.environ.get("GCTL_SOAK_SHOTS", "1000000"))
 PLAN = """
@@ -83,9 +84,14 @@ def test_soak(tmp_path: Path) -> None:
     (tmp_path / "soak.json").write_text(json.dumps(report))
     assert lost == 0 and report["duplicates"] == 0
     assert json.loads(stdout)["status"] == "completed"
-    # No growth: the last quarter of the run holds at most 20 MB more than the second one.
-    quarter = max(len(running) // 4, 1)
+    # No growth in the steady state. Zenoh keeps each query's state until its timeout (the shot
+    # timeout, 30 s) even after the reply (~1.1 kB per query, measured), so the campaign process
+    # grows for the first 30 s of a fast run and then levels off (rate x timeout): compare the
+    # quarters of the samples taken after that horizon.
+    steady = [s for s in running if s[0] >= DEFAULT_TIMEOUTS_S["shot"] + 5]
+    assert len(steady) >= 8, "run too short to reach the steady state (use >= 3e5 shots)"
+    quarter = len(steady) // 4
     for col in (1, 2):
-        early = max(s[col] for s in running[quarter : 2 * quarter] or running[:1])
-        late = max(s[col] for s in running[-quarter:])
+        early = max(s[col] for s in steady[quarter : 2 * quarter])
+        late = max(s[col] for s in steady[-quarter:])
         assert late <= early + 20, (col, early, late)
