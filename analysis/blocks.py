@@ -12,7 +12,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.ellipse import EllipseFit, Method, fit_ellipse
-from gctl import records
 from gctl.logfile import CampaignLog
 
 Array = NDArray[np.float64]
@@ -80,31 +79,51 @@ def fit_blocks(log: CampaignLog, method: Method = "direct") -> list[BlockPhase]:
     """Fit each block (and each k_eff direction within a k-reversal block)."""
     s = log.shots
     out = []
-    for block in log.blocks:
-        in_block = s["block"] == block.index
-        for k in (1, -1):
-            sel = in_block & (s["k_sign"] == k)
-            n = int(sel.sum())
-            if n == 0:
-                continue
-            t_mid = float(np.median(s["timestamp_s"][sel]))
-            if n < MIN_SHOTS:
-                out.append(_block(block, k, t_mid, n, None, f"only {n} shots (< {MIN_SHOTS})"))
-                continue
-            fit = fit_ellipse(s["p_lower"][sel], s["p_upper"][sel], method=method, phase_sign=1)
+    for b in log.blocks:
+        sel = s["block"] == b.index
+        out += fit_block(
+            b.index,
+            b.kind,
+            b.position,
+            b.detuning_hz,
+            s["k_sign"][sel],
+            s["timestamp_s"][sel],
+            s["p_upper"][sel],
+            s["p_lower"][sel],
+            method,
+        )
+    return out
+
+
+def fit_block(
+    index: int,
+    kind: str,
+    position: str,
+    detuning_hz: float,
+    k_sign: NDArray[np.integer],
+    timestamp_s: Array,
+    p_upper: Array,
+    p_lower: Array,
+    method: Method = "direct",
+) -> list[BlockPhase]:
+    """The shots of one block: one BlockPhase per k_eff direction present (+1 first)."""
+    out = []
+    for k in (1, -1):
+        sel = k_sign == k
+        n = int(sel.sum())
+        if n == 0:
+            continue
+        t_mid = float(np.median(timestamp_s[sel]))
+        fit, flag = None, f"only {n} shots (< {MIN_SHOTS})"
+        if n >= MIN_SHOTS:
+            fit = fit_ellipse(p_lower[sel], p_upper[sel], method=method, phase_sign=1)
             flag = ""
             if not fit.success:
                 flag = f"fit failed: {fit.message}"
             elif min(fit.phi_rad, np.pi - fit.phi_rad) < EDGE_RAD:
                 flag = f"phase {fit.phi_rad:.3f} rad within {EDGE_RAD} rad of 0 or pi (biased)"
-            out.append(_block(block, k, t_mid, n, fit, flag))
+        out.append(BlockPhase(index, kind, position, detuning_hz, k, t_mid, n, fit, flag))
     return out
-
-
-def _block(
-    b: records.Block, k: int, t: float, n: int, fit: EllipseFit | None, flag: str
-) -> BlockPhase:
-    return BlockPhase(b.index, b.kind, b.position, b.detuning_hz, k, t, n, fit, flag)
 
 
 def reduce_scan(

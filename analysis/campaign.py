@@ -121,6 +121,38 @@ def _allan(d: Differences) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(taus), np.asarray(adev)
 
 
+@dataclass(frozen=True)
+class Measurement:
+    differences: list[Differences]  # one per k_eff direction with >= 2 complete units
+    g: GResult | None
+    problems: list[str]
+
+
+def reduce_measurement(blocks: list[BlockPhase], pattern: str, model: CampaignModel) -> Measurement:
+    """Far-minus-close per k_eff direction (analysis.blocks.unit_differences, units of
+    ``pattern``), then G (analysis.gvalue.extract_g). O(len(blocks)) besides the model."""
+    problems = []
+    diffs = []
+    detunings = {b.detuning_hz for b in blocks}
+    for k in sorted({b.k_sign for b in blocks if b.kind == "measure"}, reverse=True):
+        comp = {nu: model.compensation_rad(k, nu) for nu in detunings}
+        d = unit_differences(blocks, pattern, k, comp)
+        if d is None or d.d_rad.size < 2:
+            problems.append(f"k {k:+d}: fewer than 2 complete {pattern} units: no Phi_r^FC")
+            continue
+        diffs.append(d)
+    g = None
+    if diffs:
+        g = extract_g(
+            model,
+            {
+                d.k_sign: (d.mean_rad, d.std_err_rad, d.detuning_close_hz, d.detuning_far_hz)
+                for d in diffs
+            },
+        )
+    return Measurement(diffs, g, problems)
+
+
 def analyze(
     log: CampaignLog, method: Method = "direct", settings: AnalysisSettings | None = None
 ) -> CampaignResult:
@@ -144,26 +176,11 @@ def analyze(
         if scan is not None:
             scans.append(scan)
     pattern = str(log.run_start.plan.get("measurement", {}).get("pattern", "FCCF"))  # type: ignore[union-attr]
-    problems = []
-    diffs = []
-    for k in sorted({b.k_sign for b in blocks if b.kind == "measure"}, reverse=True):
-        comp = {b.detuning_hz: model.compensation_rad(k, b.detuning_hz) for b in blocks}
-        d = unit_differences(blocks, pattern, k, comp)
-        if d is None or d.d_rad.size < 2:
-            problems.append(f"k {k:+d}: fewer than 2 complete {pattern} units: no Phi_r^FC")
-            continue
-        diffs.append(d)
-    g = None
-    if diffs:
-        g = extract_g(
-            model,
-            {
-                d.k_sign: (d.mean_rad, d.std_err_rad, d.detuning_close_hz, d.detuning_far_hz)
-                for d in diffs
-            },
-        )
-    allan = {d.k_sign: _allan(d) for d in diffs}
-    return CampaignResult(log, method, blocks, scans, diffs, allan, g, problems)
+    meas = reduce_measurement(blocks, pattern, model)
+    allan = {d.k_sign: _allan(d) for d in meas.differences}
+    return CampaignResult(
+        log, method, blocks, scans, meas.differences, allan, meas.g, meas.problems
+    )
 
 
 def analyze_log(

@@ -88,6 +88,7 @@ class CampaignModel:
         self.settings = settings
         self._base = _model_for(cfg.model_dump_json())
         self._cache: dict[tuple[Cloud, int], np.ndarray] = {}
+        self._source: dict[tuple[int, Position], float] = {}
 
     def _normals(self, cloud: Cloud, n_atoms: int) -> np.ndarray:
         """Moment-matched antithetic standard normals for ``n_atoms`` atoms of ``cloud``."""
@@ -118,10 +119,15 @@ class CampaignModel:
         return float(phi.mean())
 
     def source_rad(self, k: int, position: Position, clouds: Clouds | None = None) -> float:
-        """<phi_src> upper minus lower at ``position``."""
-        return self._mean(k, "upper", position, None, clouds) - self._mean(
+        """<phi_src> upper minus lower at ``position`` (cached for the config's clouds)."""
+        if clouds is None and (k, position) in self._source:
+            return self._source[k, position]
+        phi = self._mean(k, "upper", position, None, clouds) - self._mean(
             k, "lower", position, None, clouds
         )
+        if clouds is None:
+            self._source[k, position] = phi
+        return phi
 
     def far_minus_close_rad(
         self,

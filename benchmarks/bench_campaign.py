@@ -117,7 +117,7 @@ def main() -> None:
     cfg = load_apparatus("config1")
     predictions = Predictions(cfg, 1000, 0)
     for position in ("close", "far"):
-        predictions.gravity_rad(position, 1)
+        predictions.delta_nu0_hz(position)
     naive_sets = ["table.mode=per_shot", "table.n_atoms=1000"]
     with tempfile.TemporaryDirectory() as d:
         tmp = Path(d)

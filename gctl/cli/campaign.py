@@ -1,7 +1,7 @@
 """``gctl campaign run``: a campaign end to end (plan -> rig -> MCAP log -> G).
 
 The end-of-run analysis is analysis.campaign (the same as ``gctl analyze LOG``); the progress
-bar's running estimate is the sequencer's simple one (gctl.sequencer.estimate).
+bar's running estimate is the same reduction on the blocks so far (gctl.sequencer.estimate).
 
 Without ``--connect`` it starts the simulated instrument as a child process on a free loopback
 port and stops it on every exit path. Ctrl-C stops after the shots in flight and closes the log.
@@ -28,6 +28,7 @@ from gctl.cli.common import (
 from gctl.config.loader import ConfigError
 
 if TYPE_CHECKING:
+    from analysis.gvalue import AnalysisSettings
     from gctl.config.schema import ApparatusConfig
     from gctl.logfile import CampaignLog
     from gctl.records import Event, RunStart, RunStop
@@ -270,7 +271,7 @@ def run_campaign(args: argparse.Namespace) -> int:
             stack.callback(backend.stop)
         predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
         for position in ("close", "far"):  # build the model while the backend warms up
-            predictions.gravity_rad(position, plan.measurement.k_sign)
+            predictions.delta_nu0_hz(position)
         if backend is not None:
             try:
                 backend.wait_ready()
@@ -282,7 +283,10 @@ def run_campaign(args: argparse.Namespace) -> int:
             )
         except ValueError as exc:
             raise UserError(str(exc)) from None
-        seq = Sequencer(session, plan, cfg, predictions, stop, resume_from=resumed)
+        settings = _analysis_settings(args)
+        seq = Sequencer(
+            session, plan, cfg, predictions, stop, resume_from=resumed, analysis=settings
+        )
         try:
             plan_cost = seq.prepare()
         except (PlanError, NoReplyError) as exc:
@@ -325,25 +329,30 @@ def run_campaign(args: argparse.Namespace) -> int:
                 raise
             rec.write(records.RUN_STOP, _run_stop(outcome))
         bar.close()
-    return _report(args, out, outcome)
+    return _report(args, out, outcome, settings)
 
 
-def _report(args: argparse.Namespace, out: Path, outcome: Outcome) -> int:
+def _analysis_settings(args: argparse.Namespace) -> AnalysisSettings:
+    """End-of-run analysis settings (``--analysis-atoms``), shared by the running estimate."""
+    from analysis.gvalue import AnalysisSettings
+
+    atoms = args.analysis_atoms
+    if not atoms:
+        return AnalysisSettings()
+    return AnalysisSettings(model_atoms=atoms, budget_atoms=min(atoms, 4000))
+
+
+def _report(
+    args: argparse.Namespace, out: Path, outcome: Outcome, settings: AnalysisSettings
+) -> int:
     """Analyse the log (analysis.campaign), print; the exit status follows the run status."""
     from analysis.campaign import AnalysisError, analyze
-    from analysis.gvalue import AnalysisSettings
     from gctl.cli.analyze import result_json
     from gctl.logfile import read_log
 
     log = read_log(out)
     result, problem = None, ""
     if outcome.status != "fault":
-        atoms = args.analysis_atoms
-        settings = (
-            AnalysisSettings(model_atoms=atoms, budget_atoms=min(atoms, 4000))
-            if atoms
-            else AnalysisSettings()
-        )
         try:
             result = analyze(log, "direct", settings)
         except AnalysisError as exc:

@@ -1,88 +1,53 @@
-"""The running G estimate shown while a campaign runs (the result of record is
-analysis.campaign.analyze_log on the finished log).
+"""The running G estimate shown while a campaign runs: the end-of-run reduction
+(analysis.campaign, without the systematic budget) on the measurement blocks taken so far.
 
-Per measurement block and k_sign: direct ellipse fit, then the measured gravity phase
-g = phi - Phi_B(model) - compensation(model, logged detuning). Per pattern cycle and k_sign:
-(mean g close - mean g far) / (model gravity close - far), which rejects drifts linear over the
-cycle (FCCF) and the Earth's gradient. G = G_nominal * mean ratio; std from the cycle scatter.
+Each block is fitted once, when it completes (analysis.blocks.fit_block); the far-minus-close
+units and G = -G0 D / S0 (analysis.gvalue) are then recomputed from the block phases, O(blocks)
+with the model phases cached. With the same AnalysisSettings, the estimate after the last block
+is the G of analysis.campaign.analyze on the finished log.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-import numpy as np
-from numpy.typing import NDArray
-
-from gctl.protocol.messages import CoilSettings
-from gctl.sequencer.predict import Predictions
-from gctl.sequencer.scan import ellipse_phase
+from analysis.blocks import BlockPhase, fit_block
+from analysis.campaign import reduce_measurement
+from analysis.gvalue import AnalysisSettings, CampaignModel, GResult
+from gctl.config.schema import ApparatusConfig
+from gctl.sequencer.plan import LETTERS, MeasurementPlan
+from gctl.sequencer.work import BlockData
 
 
-@dataclass(frozen=True)
-class BlockPhase:
-    ordinal: int  # position among the measurement blocks (0, 1, ...)
-    position: str
-    k_sign: int
-    detuning_hz: float
-    n_shots: int
-    phi_rad: float
-    phi_std_rad: float
-    gravity_rad: float  # phi - Phi_B - compensation
+class LiveEstimate:
+    """Block phases and G so far; ``g`` is None until a k_eff direction has 2 complete units."""
 
+    def __init__(
+        self, cfg: ApparatusConfig, plan: MeasurementPlan, settings: AnalysisSettings | None = None
+    ) -> None:
+        settings = (settings or AnalysisSettings()).model_copy(update={"systematics": False})
+        self.model = CampaignModel(cfg, settings)
+        self.plan = plan
+        self.blocks: list[BlockPhase] = []
+        self.g: GResult | None = None
 
-@dataclass(frozen=True)
-class GEstimate:
-    G_m3_kg_s2: float
-    G_std_m3_kg_s2: float
-    ratio_to_nominal: float
-    n_cycles: int
-    blocks: list[BlockPhase]
-
-
-def block_phases(
-    ordinal: int,
-    position: str,
-    detuning_hz: float,
-    coils: CoilSettings,
-    k_sign: NDArray[np.integer],
-    p_upper: NDArray[np.floating],
-    p_lower: NDArray[np.floating],
-    predictions: Predictions,
-) -> list[BlockPhase]:
-    """One BlockPhase per k_sign present in the block."""
-    out = []
-    for k in sorted({int(v) for v in k_sign}, reverse=True):
-        sel = k_sign == k
-        ph = ellipse_phase(p_lower[sel], p_upper[sel], f"block {ordinal} k={k:+d}")
-        g = (
-            ph.phi_rad
-            - predictions.phi_b_rad(coils, k)
-            - predictions.compensation_rad(detuning_hz, k)
+    def add(self, index: int, position: str, data: BlockData) -> list[BlockPhase]:
+        """Fit measurement block ``index`` and update ``g``; returns its phases (one per k)."""
+        phases = fit_block(
+            index,
+            "measure",
+            position,
+            data.detuning_hz,
+            data.k_sign,
+            data.timestamp_s,
+            data.p_upper,
+            data.p_lower,
         )
-        out.append(
-            BlockPhase(ordinal, position, k, detuning_hz, int(sel.sum()), ph.phi_rad, ph.std_rad, g)
-        )
-    return out
+        self.blocks += phases
+        self.g = reduce_measurement(self.blocks, self.plan.pattern, self.model).g
+        return phases
 
-
-def combine(
-    blocks: list[BlockPhase], pattern_len: int, predictions: Predictions
-) -> GEstimate | None:
-    """G from block phases; None until a cycle has both positions. O(len(blocks))."""
-    groups: dict[tuple[int, int], dict[str, list[float]]] = {}
-    for b in blocks:
-        by_pos = groups.setdefault((b.ordinal // pattern_len, b.k_sign), {"close": [], "far": []})
-        by_pos[b.position].append(b.gravity_rad)
-    ratios = []
-    for (_cycle, k), by_pos in sorted(groups.items()):
-        if by_pos["close"] and by_pos["far"]:
-            model = predictions.gravity_rad("close", k) - predictions.gravity_rad("far", k)
-            ratios.append((np.mean(by_pos["close"]) - np.mean(by_pos["far"])) / model)
-    if not ratios:
-        return None
-    ratio = float(np.mean(ratios))
-    std = float(np.std(ratios, ddof=1) / np.sqrt(len(ratios))) if len(ratios) > 1 else np.nan
-    g_nom = predictions.cfg.constants.G_m3_kg_s2
-    n_cycles = len({cycle for cycle, _k in groups})
-    return GEstimate(g_nom * ratio, g_nom * std, ratio, n_cycles, blocks)
+    def warm(self) -> None:
+        """Compute the model phases G needs (S0 per k_eff direction) now, not between blocks."""
+        m = self.plan
+        for k in (m.k_sign, -m.k_sign) if m.k_reversal else (m.k_sign,):
+            for position in LETTERS.values():
+                self.model.source_rad(k, position)

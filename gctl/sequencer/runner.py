@@ -26,6 +26,7 @@ from dataclasses import dataclass, field
 import zenoh
 from pydantic import ValidationError
 
+from analysis.gvalue import AnalysisSettings, GResult
 from gctl import records
 from gctl.config.schema import ApparatusConfig
 from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
@@ -44,7 +45,7 @@ from gctl.protocol.messages import (
 )
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
-from gctl.sequencer.estimate import BlockPhase, GEstimate, block_phases, combine
+from gctl.sequencer.estimate import LiveEstimate
 from gctl.sequencer.plan import CampaignPlan
 from gctl.sequencer.predict import Predictions
 from gctl.sequencer.scan import FitError, Phase, ellipse_phase, fit_scan
@@ -76,7 +77,7 @@ class Outcome:
     message: str
     n_shots: int
     scans: dict[str, records.ScanFit] = field(default_factory=dict)
-    live_estimate: GEstimate | None = None
+    live_estimate: GResult | None = None  # statistical only (gctl.sequencer.estimate)
 
 
 def _noop(_shots: int, _note: str | None) -> None:
@@ -86,7 +87,8 @@ def _noop(_shots: int, _note: str | None) -> None:
 class Sequencer:
     """Runs one plan; ``progress(new_shots, note)`` is called after every shot and with notes
     (scan results, running estimate). ``resume_from``: the log of an earlier run of the same
-    plan; its shots count as taken and only the missing ones are run."""
+    plan; its shots count as taken and only the missing ones are run. ``analysis``: the model
+    settings of the running estimate (default AnalysisSettings())."""
 
     def __init__(
         self,
@@ -97,6 +99,7 @@ class Sequencer:
         stop: threading.Event,
         progress: Callable[[int, str | None], None] = _noop,
         resume_from: CampaignLog | None = None,
+        analysis: AnalysisSettings | None = None,
     ) -> None:
         self.session = session
         self.plan = plan
@@ -120,6 +123,7 @@ class Sequencer:
         self._next_shot = max(time.time_ns() // 1000, self._logged.last_shot_id + 1)
         self._n_shots = resume_from.n_shots if resume_from else 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)
+        self.live = LiveEstimate(cfg, plan.measurement, analysis)
 
     @property
     def n_shots(self) -> int:
@@ -141,7 +145,8 @@ class Sequencer:
 
     # ---------------------------------------------------------------- before the run
     def prepare(self, timeout_s: float = 30.0) -> schedule.PlanCost:
-        """Wait for the devices, fetch limits, check the plan (PlanError lists every problem)."""
+        """Wait for the devices, fetch limits, check the plan (PlanError lists every problem);
+        build the running estimate's model."""
         self.machine.to("validating", "checking the plan against the rig's limits")
         try:
             self.rig.wait_ready(timeout_s=timeout_s)
@@ -158,6 +163,7 @@ class Sequencer:
         except (PlanError, NoReplyError, RequestError, BadReplyError) as exc:
             self.machine.to("failed", str(exc))
             raise
+        self.live.warm()
         return schedule.cost(self.plan, self.blocks)
 
     # ---------------------------------------------------------------- the run
@@ -201,10 +207,7 @@ class Sequencer:
 
     def _execute(self, outcome: Outcome) -> None:
         scans: dict[str, list[tuple[float, Phase]]] = {}
-        live: list[BlockPhase] = []
-        pattern_len = len(self.plan.measurement.pattern)
         outcome.scans.update(self._resumed_scans)
-        n_measure = 0
         for index, spec in enumerate(self.blocks):
             if self._stopping():
                 return
@@ -228,23 +231,12 @@ class Sequencer:
                 if len(scans[spec.position]) == len(self.plan.scan.offsets_hz):
                     outcome.scans[spec.position] = self._fit_scan(spec.position, scans, data.coils)
                 continue
-            try:
-                live += block_phases(
-                    n_measure,
-                    spec.position,
-                    data.detuning_hz,
-                    data.coils,
-                    data.k_sign,
-                    data.p_upper,
-                    data.p_lower,
-                    self.predictions,
-                )
-                outcome.live_estimate = combine(live, pattern_len, self.predictions)
-            except FitError as exc:
-                self._event("info", f"live estimate skipped a block: {exc}")
-            n_measure += 1
-            if outcome.live_estimate is not None:
-                self.progress(0, f"G/G0={outcome.live_estimate.ratio_to_nominal:.6f}")
+            for b in self.live.add(index, spec.position, data):
+                if not b.ok:
+                    self._event("info", f"live estimate: block {index} k {b.k_sign:+d}: {b.flag}")
+            g = outcome.live_estimate = self.live.g
+            if g is not None:
+                self.progress(0, f"G/G0={g.G_m3_kg_s2 / g.G0_m3_kg_s2:.6f}")
 
     def _fit_scan(
         self, position: str, scans: dict[str, list[tuple[float, Phase]]], coils: CoilSettings

@@ -45,6 +45,7 @@ class BlockData:
     detuning_hz: float
     coils: CoilSettings
     k_sign: NDArray[np.int8]
+    timestamp_s: NDArray[np.float64]
     p_upper: NDArray[np.float64]
     p_lower: NDArray[np.float64]
 
@@ -53,6 +54,7 @@ class BlockData:
         cls, detuning_hz: float, logged: dict[str, Any], shots: list[ShotResult]
     ) -> BlockData:
         k = [*logged.get("k_sign", []), *(s.k_sign for s in shots)]
+        t = [*logged.get("timestamp_s", []), *(s.timestamp_s for s in shots)]
         p_u = [*logged.get("p_upper", []), *(s.p_upper for s in shots)]
         p_l = [*logged.get("p_lower", []), *(s.p_lower for s in shots)]
         if shots:
@@ -63,6 +65,7 @@ class BlockData:
             detuning_hz,
             coils,
             np.array(k, dtype=np.int8),
+            np.array(t, dtype=np.float64),
             np.array(p_u, dtype=np.float64),
             np.array(p_l, dtype=np.float64),
         )
