@@ -10,6 +10,7 @@ import json
 import os
 import subprocess
 import time
+from itertools import pairwise
 from pathlib import Path
 
 import pytest
@@ -51,7 +52,11 @@ def test_soak(tmp_path: Path) -> None:
     argv += ["--no-progress", "--json", "--analysis-atoms", "300"]
     budget_s = 120 + SHOTS / 1000  # bounded: at least 1000 shots/s expected
     t0 = time.monotonic()
-    proc = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    # Output into files, not pipes: the --json report of 10^3 blocks overfills a pipe buffer,
+    # and a child blocked writing it never exits while we poll.
+    out_path, err_path = tmp_path / "stdout.json", tmp_path / "stderr.txt"
+    with out_path.open("w") as out, err_path.open("w") as err:
+        proc = subprocess.Popen(argv, stdout=out, stderr=err, text=True)
     samples: list[tuple[float, float, float, int]] = []  # t, sequencer MB, backend MB, log bytes
     try:
         while proc.poll() is None:
@@ -62,16 +67,18 @@ def test_soak(tmp_path: Path) -> None:
                 (time.monotonic() - t0, rss_mb(proc.pid), rss_mb(kids[0]) if kids else 0.0, size)
             )
             time.sleep(2.0)
-        stdout, stderr = proc.communicate(timeout=budget_s)
+        proc.wait(timeout=budget_s)
     finally:
         if proc.poll() is None:
             proc.kill()
             proc.wait()
-    assert proc.returncode == 0, stderr
+    assert proc.returncode == 0, err_path.read_text()
     log = read_log(log_path)
     lost = SHOTS - log.n_shots
     ids = log.shots["shot_id"]
-    running = [s for s in samples if s[2] > 0 and s[3] > 0]  # backend up, shots being logged
+    # While shots are logged: backend up and the log grown since the last sample (this leaves
+    # out the start-up and the final analysis of the whole log).
+    running = [s for prev, s in pairwise(samples) if s[2] > 0 and s[3] > prev[3] > 0]
     report = {
         "shots": SHOTS,
         "logged": log.n_shots,
@@ -83,7 +90,7 @@ def test_soak(tmp_path: Path) -> None:
     print(json.dumps(report))
     (tmp_path / "soak.json").write_text(json.dumps(report))
     assert lost == 0 and report["duplicates"] == 0
-    assert json.loads(stdout)["status"] == "completed"
+    assert json.loads(out_path.read_text())["status"] == "completed"
     # No growth in the steady state. Zenoh keeps each query's state until its timeout (the shot
     # timeout, 30 s) even after the reply (~1.1 kB per query, measured), so the campaign process
     # grows for the first 30 s of a fast run and then levels off (rate x timeout): compare the
