@@ -27,10 +27,10 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
-from gctl.cli.model_studies import run_tables
+from gctl.cli.model_studies import PRELOAD, run_tables
 from gctl.config import load_apparatus
 from gctl.config.montecarlo import MonteCarloSettings
-from gctl.executor import make_executor
+from gctl.executor import import_modules, make_executor
 
 GCTL = str(Path(sys.executable).with_name("gctl"))
 AXES = (
@@ -44,12 +44,16 @@ AXES = (
 
 def time_tables(preset: str, settings: MonteCarloSettings) -> None:
     cfg = load_apparatus(preset)
+    import_modules(PRELOAD)  # as the workers do at start: imports are start-up, here as there
     runs = {"1 local worker": ("local", 1), "2 local workers": ("local", 2)}
     runs["2 Dask workers"] = ("dask-local", 2)
     seconds, startup, tables = {}, {}, {}
     for label, (kind, workers) in runs.items():
         t0 = time.perf_counter()
-        with make_executor(kind, workers) as ex, contextlib.redirect_stderr(io.StringIO()):
+        with (
+            make_executor(kind, workers, preload=PRELOAD) as ex,
+            contextlib.redirect_stderr(io.StringIO()),
+        ):
             t1 = time.perf_counter()
             tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
         seconds[label] = time.perf_counter() - t1

@@ -11,7 +11,8 @@ identical for every executor and number of workers.
   Ctrl-C (the parent cancels the queued jobs and waits for the running ones) and exit when the
   parent dies.
 - ``DaskExecutor``: a ``distributed.Client`` on a scheduler address, or on a ``LocalCluster``
-  of single-threaded worker processes on loopback that it starts and shuts down.
+  of single-threaded worker processes on loopback that it starts and shuts down; the workers
+  import ``preload`` when the client connects (``Client.run``), not in their first job.
 
 Every executor is a context manager; leaving it shuts its workers (and any cluster it started)
 down on every exit path.
@@ -90,6 +91,12 @@ class InlineExecutor(Executor):
         """Nothing to shut down."""
 
 
+def import_modules(modules: Sequence[str]) -> None:
+    """Import ``modules`` (what a worker needs, before its first job)."""
+    for module in modules:
+        importlib.import_module(module)
+
+
 def _worker_init(preload: Sequence[str]) -> None:
     """Import ``preload``; Ctrl-C is the parent's to handle; a worker whose parent died (even
     by SIGKILL) exits."""
@@ -97,8 +104,7 @@ def _worker_init(preload: Sequence[str]) -> None:
     parent = parent_process()
     if parent is not None:
         threading.Thread(target=lambda: (parent.join(), os._exit(1)), daemon=True).start()
-    for module in preload:
-        importlib.import_module(module)
+    import_modules(preload)
 
 
 class PoolExecutor(Executor):
@@ -133,9 +139,12 @@ class PoolExecutor(Executor):
 
 class DaskExecutor(Executor):
     """Jobs on a Dask cluster: the one at ``scheduler`` (``tcp://HOST:PORT``), or a
-    ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 started here."""
+    ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 started here; every
+    worker imports ``preload`` before the first job is submitted."""
 
-    def __init__(self, scheduler: str | None = None, workers: int | None = None) -> None:
+    def __init__(
+        self, scheduler: str | None = None, workers: int | None = None, preload: Sequence[str] = ()
+    ) -> None:
         from distributed import Client, LocalCluster
 
         self._cluster: Any = None
@@ -152,6 +161,8 @@ class DaskExecutor(Executor):
         try:
             self._client = Client(self._cluster or scheduler, timeout=10)
             self.workers = sum(self._client.nthreads().values())
+            if preload:
+                self._client.run(import_modules, tuple(preload))
         except BaseException:
             self.close()
             raise
@@ -184,10 +195,10 @@ def make_executor(
 ) -> Executor:
     """The executor the CLI options ask for: a Dask client on ``scheduler`` if given, else a
     local pool (inline for one worker; its workers import ``preload`` at start) or a Dask
-    LocalCluster of ``workers`` (default: CPUs)."""
+    LocalCluster of ``workers`` (default: CPUs); every worker imports ``preload`` first."""
     if scheduler is not None:
-        return DaskExecutor(scheduler)
+        return DaskExecutor(scheduler, preload=preload)
     n = workers or cpu_count()
     if kind == "dask-local":
-        return DaskExecutor(workers=n)
+        return DaskExecutor(workers=n, preload=preload)
     return InlineExecutor() if n == 1 else PoolExecutor(n, preload)

@@ -30,6 +30,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.model.apparatus import ApparatusModel, Cloud
+from analysis.model.geometry import cylinders_at
 from analysis.model.paper_tables import TABLE2_GRID, TABLE3_GRID, Grid
 from gctl.config.schema import ApparatusConfig, Clouds
 
@@ -145,11 +146,13 @@ def paper_parameters(table: int) -> tuple[Parameter, ...]:
 
 
 def table_for(model: ApparatusModel) -> int:
-    """Table 2 for a source mass with off-axis elements (hexagonal), Table 3 if axisymmetric."""
-    src = model.source("close")
-    if src is None:
+    """Table 2 for a source mass with off-axis elements (hexagonal), Table 3 if axisymmetric
+    (from the config's geometry: no field is built)."""
+    sm = model.cfg.source_mass
+    if sm.positions.close.removed:
         raise ValueError("the close position has no source mass")
-    off_axis = np.hypot(src.cylinders.x_m, src.cylinders.y_m) > 1e-9
+    cyl = cylinders_at(sm, sm.positions.close)
+    off_axis = np.hypot(cyl.x_m, cyl.y_m) > 1e-9
     return 2 if bool(off_axis.any()) else 3
 
 

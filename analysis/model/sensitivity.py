@@ -143,7 +143,6 @@ class StudyTask:
     repetition: np.random.SeedSequence  # the repetition's common random numbers
     settings: MonteCarloSettings
     magnetic: bool
-    delta_nu0_hz: float
 
 
 @dataclass(frozen=True)
@@ -155,6 +154,8 @@ class TaskResult:
     compensation_rad: Array  # (5,) Phi*_0 at the reference detuning
     phi_b_mean_rad: Array | None  # (1, 5)
     phi_b_se_rad: Array | None  # (1, 5)
+    delta_nu0_hz: float  # the reference detuning, computed where the task ran
+    phi_rad: float  # |Phi|, the single-particle signal
 
 
 _phases: OrderedDict[tuple[object, ...], CloudPhases] = OrderedDict()
@@ -168,13 +169,14 @@ def _cloud_key(cloud: Cloud, clouds: Clouds) -> tuple[object, ...]:
     return (cloud, tuple(off.model_dump().values()), widths)
 
 
-def _task_phases(task: StudyTask, model: ApparatusModel, clouds: Clouds) -> list[CloudPhases]:
+def _task_phases(
+    task: StudyTask, model: ApparatusModel, clouds: Clouds, nu0_hz: float
+) -> list[CloudPhases]:
     """Upper and lower cloud phases of ``clouds`` with the task's normals, cached per process
     (a pure function of the key, so the cache never changes a result)."""
     s = task.settings
     rep = task.repetition
-    base = (task.config_json, rep.entropy, rep.spawn_key, s.n_atoms, s.sampling)
-    base += (task.delta_nu0_hz, task.magnetic)
+    base = (task.config_json, rep.entropy, rep.spawn_key, s.n_atoms, s.sampling, task.magnetic)
     out = []
     xi: dict[str, Array] = {}
     for cloud in ("upper", "lower"):
@@ -187,7 +189,7 @@ def _task_phases(task: StudyTask, model: ApparatusModel, clouds: Clouds) -> list
             if not xi:
                 rng = np.random.default_rng(rep)
                 xi = {c: standard_normals(rng, s.n_atoms, s.sampling) for c in ("upper", "lower")}
-            hit = cloud_phases(model, cloud, xi[cloud], clouds, task.delta_nu0_hz, task.magnetic)
+            hit = cloud_phases(model, cloud, xi[cloud], clouds, nu0_hz, task.magnetic)
             with _phases_lock:
                 _phases[key] = hit
                 while len(_phases) > PHASES_PER_PROCESS:
@@ -202,12 +204,15 @@ def _magnetic(a: CloudPhases) -> Array:
 
 
 def run_task(task: StudyTask) -> TaskResult:
-    """Phases of both clouds at each of the parameter's five values, reduced to run means."""
+    """Phases of both clouds at each of the parameter's five values, reduced to run means.
+    The model (field maps) and Delta nu_0 are computed here, in the worker, not by the planner:
+    deterministic functions of the config, so identical on every executor."""
     model = model_for(task.config_json)
+    nu0 = reference_detuning_hz(model)
     base = model.cfg.clouds
     offsets = task.settings.offsets_rel
     pairs = [
-        _task_phases(task, model, task.parameter.clouds_at(base, st))
+        _task_phases(task, model, task.parameter.clouds_at(base, st), nu0)
         for st in task.parameter.steps_si
     ]
 
@@ -221,7 +226,7 @@ def run_task(task: StudyTask) -> TaskResult:
     phi_b = phi_b_se = None
     if task.magnetic:
         phi_b, phi_b_se = stack(_magnetic)
-    return TaskResult(phi_r, phi_r_se, comp, phi_b, phi_b_se)
+    return TaskResult(phi_r, phi_r_se, comp, phi_b, phi_b_se, nu0, signal_phase_rad(model))
 
 
 @dataclass(frozen=True)
@@ -232,7 +237,6 @@ class StudyPlan:
     parameters: tuple[Parameter, ...]
     settings: MonteCarloSettings
     magnetic: bool
-    delta_nu0_hz: float
     tasks: tuple[StudyTask, ...]
 
     @classmethod
@@ -244,16 +248,14 @@ class StudyPlan:
         magnetic: bool = False,
     ) -> StudyPlan:
         """Jobs for ``parameters`` over ``settings.n_seeds`` repetitions; ``magnetic`` adds
-        Phi_B (per-atom Zeeman phase; ~10x the cost of gravity)."""
+        Phi_B (per-atom Zeeman phase; ~10x the cost of gravity). Nothing is computed here: the
+        workers build the model, so planning does not hold them up."""
         settings = settings or MonteCarloSettings()
         params = tuple(parameters)
-        nu0 = reference_detuning_hz(model)
         key = share_model(model)
         reps = np.random.SeedSequence(settings.seed).spawn(settings.n_seeds)
-        tasks = tuple(
-            StudyTask(key, p, rep, settings, magnetic, nu0) for p in params for rep in reps
-        )
-        return cls(model, params, settings, magnetic, nu0, tasks)
+        tasks = tuple(StudyTask(key, p, rep, settings, magnetic) for p in params for rep in reps)
+        return cls(model, params, settings, magnetic, tasks)
 
     def jobs(self) -> list[Job[TaskResult]]:
         return [partial(run_task, t) for t in self.tasks]
@@ -291,8 +293,8 @@ class StudyPlan:
             n_seeds=s.n_seeds,
             sampling=s.sampling,
             offsets_rel=tuple(s.offsets_rel),
-            delta_nu0_hz=self.delta_nu0_hz,
-            phi_rad=signal_phase_rad(self.model),
+            delta_nu0_hz=results[0].delta_nu0_hz,
+            phi_rad=results[0].phi_rad,
             rows=tuple(rows),
         )
 
