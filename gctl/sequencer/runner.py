@@ -7,12 +7,12 @@ triggers are pipelined within a block (``window`` in flight); settings change on
 blocks, after the block's shots are all back.
 
 Pause (operator: ``request_pause``; or the rig stops answering or loses its liveliness token) and
-stop (the ``stop`` event) act at shot boundaries: no new trigger, the shots in flight are
-collected. On resume every setting is commanded again (a restarted driver holds defaults) and the
-block goes on with the shots it still lacks, under fresh shot ids: every planned shot ends up in
-the log exactly once (gctl.sequencer.work). A trigger that got no reply is logged on /errors.
-A refused command, a rig gone for longer than ``resume_timeout_s``, or a failed scan fit ends the
-run with status "fault".
+stop (the ``stop`` event) act at shot boundaries (gctl.sequencer.pauses): no new trigger, the
+shots in flight are collected. On resume every setting is commanded again (a restarted driver
+holds defaults) and the block goes on with the shots it still lacks, under fresh shot ids: every
+planned shot ends up in the log exactly once (gctl.sequencer.work). A trigger that got no reply
+is logged on /errors. A refused command, a rig gone for longer than ``resume_timeout_s``, or a
+failed scan fit ends the run with status "fault".
 """
 
 from __future__ import annotations
@@ -46,6 +46,7 @@ from gctl.protocol.messages import (
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
 from gctl.sequencer.estimate import LiveEstimate
+from gctl.sequencer.pauses import FaultError, PauseControl, StoppedError
 from gctl.sequencer.plan import CampaignPlan
 from gctl.sequencer.predict import Predictions
 from gctl.sequencer.scan import FitError, Phase, ellipse_phase, fit_scan
@@ -61,14 +62,6 @@ STATE_MODELS: dict[str, type[Message]] = {
 
 class PlanError(ValueError):
     """The plan breaks the rig's limits; nothing was commanded."""
-
-
-class FaultError(RuntimeError):
-    """The run cannot continue (device refused, device gone for too long, fit failed)."""
-
-
-class _StoppedError(Exception):
-    """The operator stopped the run while it was paused."""
 
 
 @dataclass
@@ -111,11 +104,17 @@ class Sequencer:
         self._rec: Recorder | None = None
         self._unlogged: list[records.Transition] = []
         self.machine = RunStateMachine(self._on_transition)
-        self._pause_request = threading.Event()
-        self._resume_request = threading.Event()
         self._acks: dict[str, Message] = {}
         self._requested: dict[str, Message] = {}
-        self._lost: list[str] = []
+        self.pauses = PauseControl(
+            self.machine,
+            self.rig,
+            stop,
+            plan.resume_timeout_s,
+            self._event,
+            lambda note: self.progress(0, note),
+            self._requested.clear,
+        )
         self._logged = LoggedWork.from_log(resume_from) if resume_from else LoggedWork({}, {}, -1)
         self._resumed_scans = {s.position: s for s in resume_from.scans} if resume_from else {}
         # Shot ids increase across runs too (a driver refuses an id not above its last one):
@@ -136,12 +135,10 @@ class Sequencer:
 
     def request_pause(self) -> None:
         """Pause at the next shot boundary (the shots in flight are collected)."""
-        self._resume_request.clear()
-        self._pause_request.set()
+        self.pauses.request_pause()
 
     def request_resume(self) -> None:
-        self._pause_request.clear()
-        self._resume_request.set()
+        self.pauses.request_resume()
 
     # ---------------------------------------------------------------- before the run
     def prepare(self, timeout_s: float = 30.0) -> schedule.PlanCost:
@@ -176,7 +173,7 @@ class Sequencer:
         self.machine.to("running", "plan validated")
         state_sub = self.session.declare_subscriber(state_wildcard(self.plan.rig), self._on_state)
         node_sub = self.session.liveliness().declare_subscriber(
-            node_wildcard(self.plan.rig), self._on_node, history=True
+            node_wildcard(self.plan.rig), self.pauses.on_node, history=True
         )
         try:
             self._execute(outcome)
@@ -184,14 +181,14 @@ class Sequencer:
             outcome.status, outcome.message = "fault", str(exc)
             self._event("fault", str(exc))
             self.machine.to("failed", str(exc))
-        except _StoppedError:
+        except StoppedError:
             pass  # reported as interrupted below
         finally:
             node_sub.undeclare()
             state_sub.undeclare()
         if outcome.status == "completed" and self._stop.is_set():
             outcome.status, outcome.message = "interrupted", "stopped by the operator"
-            self._stopping()
+            self.pauses.stopping()
             self._event("interrupt", outcome.message)
             self.machine.to("aborted", outcome.message)
         elif outcome.status == "completed":
@@ -199,17 +196,11 @@ class Sequencer:
         outcome.n_shots = self._n_shots
         return outcome
 
-    def _stopping(self) -> bool:
-        """True once a stop was requested (entering ``stopping`` the first time)."""
-        if self._stop.is_set() and self.machine.state in ("running", "paused"):
-            self.machine.to("stopping", "stop requested")
-        return self._stop.is_set()
-
     def _execute(self, outcome: Outcome) -> None:
         scans: dict[str, list[tuple[float, Phase]]] = {}
         outcome.scans.update(self._resumed_scans)
         for index, spec in enumerate(self.blocks):
-            if self._stopping():
+            if self.pauses.stopping():
                 return
             if spec.kind == "scan":
                 dnu0 = self.predictions.delta_nu0_hz(spec.position, spec.k_sign)
@@ -265,12 +256,12 @@ class Sequencer:
         left = todo(spec, self._logged.have(index))
         applied = self._logged.detuning_hz.get(index)
         while left:
-            if self._stopping():
+            if self.pauses.stopping():
                 return None
             try:
                 ack = self._apply(spec, detuning_hz)
             except NoReplyError as exc:
-                self._wait_for_rig(str(exc))
+                self.pauses.wait_for_rig(str(exc))
                 continue
             if applied is not None and ack.detuning_hz != applied:
                 raise FaultError(
@@ -278,15 +269,13 @@ class Sequencer:
                     f"{applied} Hz before"
                 )
             applied = ack.detuning_hz
-            if self.machine.state == "paused":
-                self._event("resume", "rig answering again; every setting re-applied")
-                self.machine.to("running", "settings re-applied; continuing the block")
+            self.pauses.resumed()
             self._write(records.BLOCKS, self._block_record(index, spec, ack, len(left)))
             left, lost = self._shots(spec, ack, left, shots)
             if lost:
-                self._wait_for_rig(lost)
-            elif left and self._pause_request.is_set():
-                self._operator_pause()
+                self.pauses.wait_for_rig(lost)
+            elif left and self.pauses.pause_requested:
+                self.pauses.operator_pause()
         assert applied is not None
         return BlockData.build(applied, self._logged.shots.get(index, {}), shots)
 
@@ -344,7 +333,7 @@ class Sequencer:
 
         sent = 0
         for k in left:
-            if self._stop.is_set() or self._pause_request.is_set() or self._lost or lost:
+            if self.pauses.interrupted() or lost:
                 break
             trigger = ShotTrigger(shot_id=self._next_shot, k_sign=k)  # type: ignore[arg-type]
             pending.append((k, trigger, self.rig.request("shot", trigger, ShotResult)))
@@ -354,8 +343,8 @@ class Sequencer:
                 collect()
         while pending:
             collect()
-        if self._lost and not lost:
-            lost = f"node lost: {', '.join(self._lost)}"
+        if self.pauses.lost and not lost:
+            lost = f"node lost: {', '.join(self.pauses.lost)}"
         return missed + left[sent:], lost
 
     def _collect(
@@ -371,37 +360,6 @@ class Sequencer:
                 f"expected {spec.position}, {raman.detuning_hz} Hz"
             )
         return shot
-
-    # ---------------------------------------------------------------- pauses
-    def _wait_for_rig(self, reason: str) -> None:
-        """Pause until every device is served again (FaultError after resume_timeout_s)."""
-        timeout_s = self.plan.resume_timeout_s
-        if timeout_s <= 0:
-            raise FaultError(reason)
-        if self.machine.state == "running":
-            self._event("pause", f"fault: {reason}; waiting up to {timeout_s:g} s for the rig")
-            self.machine.to("paused", f"rig lost: {reason}")
-            self.progress(0, "paused: rig not answering")
-        deadline = time.monotonic() + timeout_s
-        while not self._stopping():
-            try:
-                self.rig.wait_ready(timeout_s=min(1.0, max(deadline - time.monotonic(), 0.0)))
-                break
-            except NoReplyError:
-                if time.monotonic() >= deadline:
-                    raise FaultError(f"{reason}; rig not back after {timeout_s:g} s") from None
-        if self._stop.is_set():
-            raise _StoppedError
-        self._lost.clear()
-        self._requested.clear()  # a restarted driver may hold other settings
-
-    def _operator_pause(self) -> None:
-        self._event("pause", "pause requested by the operator")
-        self.machine.to("paused", "operator pause")
-        while not self._resume_request.wait(0.1):
-            if self._stopping():
-                raise _StoppedError
-        self._requested.clear()  # the operator may have touched the rig
 
     # ---------------------------------------------------------------- commands and records
     def _ensure(self, device: Device, settings: M, reply_type: type[M]) -> M:
@@ -459,7 +417,3 @@ class Sequencer:
             self._event("info", f"invalid {device} state publication: {exc.error_count()} errors")
             return
         self._write(records.device_topic(device, "state"), state)  # type: ignore[arg-type]
-
-    def _on_node(self, sample: zenoh.Sample) -> None:
-        if sample.kind == zenoh.SampleKind.DELETE:
-            self._lost.append(str(sample.key_expr))

@@ -1,0 +1,121 @@
+"""Pause, resume and stop of a run, at shot boundaries (the states: gctl.sequencer.states).
+
+A pause comes from the operator (``request_pause``, ended by ``request_resume``) or from the rig:
+a request without reply, or a liveliness token gone (``on_node``). A rig pause waits until every
+device is served again, at most ``resume_timeout_s`` (then FaultError; 0: a fault at once).
+Either pause ends with the commanded settings forgotten (``forget_settings``), so that every
+setting is commanded again before the next shot (a restarted driver holds defaults, the operator
+may have touched the rig); ``resumed()``, once they are acknowledged, returns to running. A stop
+while paused raises StoppedError.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+
+import zenoh
+
+from gctl.protocol.client import NoReplyError, RigClient
+from gctl.records import EventKind
+from gctl.sequencer.states import RunStateMachine
+
+
+class FaultError(RuntimeError):
+    """The run cannot continue (device refused, device gone for too long, fit failed)."""
+
+
+class StoppedError(Exception):
+    """The operator stopped the run while it was paused."""
+
+
+class PauseControl:
+    """The pause and stop requests of one run and the waits of a paused run. ``event`` logs a
+    run event, ``notify`` shows a note to the operator (progress bar)."""
+
+    def __init__(
+        self,
+        machine: RunStateMachine,
+        rig: RigClient,
+        stop: threading.Event,
+        resume_timeout_s: float,
+        event: Callable[[EventKind, str], None],
+        notify: Callable[[str], None],
+        forget_settings: Callable[[], None],
+    ) -> None:
+        self.machine = machine
+        self.rig = rig
+        self.stop = stop
+        self.resume_timeout_s = resume_timeout_s
+        self._event = event
+        self._notify = notify
+        self._forget_settings = forget_settings
+        self._pause_request = threading.Event()
+        self._resume_request = threading.Event()
+        self.lost: list[str] = []  # liveliness tokens gone since the last rig pause
+
+    def request_pause(self) -> None:
+        """Pause at the next shot boundary (the shots in flight are collected)."""
+        self._resume_request.clear()
+        self._pause_request.set()
+
+    def request_resume(self) -> None:
+        self._pause_request.clear()
+        self._resume_request.set()
+
+    @property
+    def pause_requested(self) -> bool:
+        return self._pause_request.is_set()
+
+    def interrupted(self) -> bool:
+        """No more triggers: a stop or pause was requested, or a node left."""
+        return self.stop.is_set() or self._pause_request.is_set() or bool(self.lost)
+
+    def stopping(self) -> bool:
+        """True once a stop was requested (entering ``stopping`` the first time)."""
+        if self.stop.is_set() and self.machine.state in ("running", "paused"):
+            self.machine.to("stopping", "stop requested")
+        return self.stop.is_set()
+
+    def on_node(self, sample: zenoh.Sample) -> None:
+        """Liveliness subscriber: a token gone is a lost node."""
+        if sample.kind == zenoh.SampleKind.DELETE:
+            self.lost.append(str(sample.key_expr))
+
+    def wait_for_rig(self, reason: str) -> None:
+        """Pause until every device is served again (FaultError after resume_timeout_s)."""
+        timeout_s = self.resume_timeout_s
+        if timeout_s <= 0:
+            raise FaultError(reason)
+        if self.machine.state == "running":
+            self._event("pause", f"fault: {reason}; waiting up to {timeout_s:g} s for the rig")
+            self.machine.to("paused", f"rig lost: {reason}")
+            self._notify("paused: rig not answering")
+        deadline = time.monotonic() + timeout_s
+        while not self.stopping():
+            try:
+                self.rig.wait_ready(timeout_s=min(1.0, max(deadline - time.monotonic(), 0.0)))
+                break
+            except NoReplyError:
+                if time.monotonic() >= deadline:
+                    raise FaultError(f"{reason}; rig not back after {timeout_s:g} s") from None
+        if self.stop.is_set():
+            raise StoppedError
+        self.lost.clear()
+        self._forget_settings()  # a restarted driver may hold other settings
+
+    def operator_pause(self) -> None:
+        """Pause until ``request_resume`` (StoppedError on a stop)."""
+        self._event("pause", "pause requested by the operator")
+        self.machine.to("paused", "operator pause")
+        while not self._resume_request.wait(0.1):
+            if self.stopping():
+                raise StoppedError
+        self._forget_settings()  # the operator may have touched the rig
+
+    def resumed(self) -> None:
+        """Every setting acknowledged again: back to running if paused."""
+        if self.machine.state == "paused":
+            self._event("resume", "rig answering again; every setting re-applied")
+            self.machine.to("running", "settings re-applied; continuing the block")
