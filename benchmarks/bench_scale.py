@@ -54,6 +54,7 @@ def time_tables(preset: str, settings: MonteCarloSettings) -> None:
             make_executor(kind, workers, preload=PRELOAD) as ex,
             contextlib.redirect_stderr(io.StringIO()),
         ):
+            ex.wait_ready()
             t1 = time.perf_counter()
             tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
         seconds[label] = time.perf_counter() - t1

@@ -25,6 +25,7 @@ import logging
 import os
 import signal
 import threading
+import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import Future, ProcessPoolExecutor, as_completed
@@ -63,6 +64,11 @@ class Executor(ABC):
         return [results[i] for i in range(len(jobs))]
 
     @abstractmethod
+    def wait_ready(self) -> None:
+        """Block until every worker is up and has imported what it preloads (for timing the
+        jobs alone; jobs may be submitted before)."""
+
+    @abstractmethod
     def close(self) -> None:
         """Shut the workers down (idempotent)."""
 
@@ -87,6 +93,9 @@ class InlineExecutor(Executor):
         for i, job in enumerate(jobs):
             yield i, job()
 
+    def wait_ready(self) -> None:
+        """Always ready."""
+
     def close(self) -> None:
         """Nothing to shut down."""
 
@@ -105,6 +114,11 @@ def _worker_init(preload: Sequence[str]) -> None:
     if parent is not None:
         threading.Thread(target=lambda: (parent.join(), os._exit(1)), daemon=True).start()
     import_modules(preload)
+
+
+def _pid_after(sleep_s: float) -> int:
+    time.sleep(sleep_s)
+    return os.getpid()
 
 
 class PoolExecutor(Executor):
@@ -132,6 +146,11 @@ class PoolExecutor(Executor):
         finally:
             for future in futures:
                 future.cancel()
+
+    def wait_ready(self) -> None:
+        seen: set[int] = set()
+        while len(seen) < self.workers:  # short sleeps spread the probes over the workers
+            seen.update(self._pool.map(_pid_after, [0.05] * self.workers))
 
     def close(self) -> None:
         self._pool.shutdown(wait=True, cancel_futures=True)
@@ -177,6 +196,10 @@ class DaskExecutor(Executor):
                 yield index[future.key], future.result()
         finally:
             self._client.cancel(futures)
+
+    def wait_ready(self) -> None:
+        """The workers counted at connect are up and preloaded (``__init__`` ran the imports)."""
+        self._client.wait_for_workers(len(self._client.nthreads()))
 
     def close(self) -> None:
         try:

@@ -229,7 +229,7 @@ def run_campaign(args: argparse.Namespace) -> int:
     from gctl.protocol.client import NoReplyError
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
     from gctl.recorder import Recorder
-    from gctl.sequencer.plan import load_plan
+    from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S, load_plan
     from gctl.sequencer.predict import Predictions
     from gctl.sequencer.runner import Outcome, PlanError, Sequencer
 
@@ -260,8 +260,11 @@ def run_campaign(args: argparse.Namespace) -> int:
         cfg = apparatus_from_args(args)
         sim_args, seed = args, plan.backend_seed
         out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
-    if not args.connect:  # an embedded simulator that stops answering will not come back
-        plan = plan.model_copy(update={"resume_timeout_s": 0.0})
+    if not args.connect:
+        # An embedded simulator that stops answering will not come back, and it answers as fast
+        # as it can (timing describes a real rig): Zenoh holds every query until its timeout.
+        shot_s = plan.shot_timeout_s or SHOT_TIMEOUT_MARGIN_S
+        plan = plan.model_copy(update={"resume_timeout_s": 0.0, "shot_timeout_s": shot_s})
     stop = threading.Event()
     with ExitStack() as stack:
         backend = None

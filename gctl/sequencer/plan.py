@@ -72,6 +72,9 @@ class InstrumentTiming(Strict):
     mass_move_time_s: float = Field(20.0, ge=0, le=3600)
 
 
+SHOT_TIMEOUT_MARGIN_S = 30.0  # beyond the window's expected duration
+
+
 class CampaignPlan(Strict):
     name: str = "campaign"
     description: str = ""
@@ -80,6 +83,14 @@ class CampaignPlan(Strict):
     measurement: MeasurementPlan = MeasurementPlan()
     timing: InstrumentTiming = InstrumentTiming()
     window: int = Field(32, ge=1, le=4096, description="shot triggers in flight")
+    shot_timeout_s: float | None = Field(
+        None,
+        gt=0,
+        le=86400,
+        description="how long a shot trigger waits for its result; default: "
+        f"{SHOT_TIMEOUT_MARGIN_S:g} s + window x timing.cycle_time_s (the last trigger in "
+        "flight waits for the shots ahead of it)",
+    )
     resume_timeout_s: float = Field(
         60.0, ge=0, le=86400, description="how long to wait for a silent rig; 0: fault at once"
     )
@@ -88,6 +99,13 @@ class CampaignPlan(Strict):
     )
     model_seed: int = Field(0, ge=0, description="seed of the model's atom samples")
     backend_seed: int = Field(0, ge=0, description="noise seed of an embedded simulator")
+
+    def shot_timeout(self) -> float:
+        """A shot trigger's timeout (s): ``shot_timeout_s``, else the margin plus the window's
+        duration at the rig's pace (``window`` x ``timing.cycle_time_s``)."""
+        if self.shot_timeout_s is not None:
+            return self.shot_timeout_s
+        return SHOT_TIMEOUT_MARGIN_S + self.window * self.timing.cycle_time_s
 
 
 def default_plan_text() -> str:

@@ -32,7 +32,14 @@ from gctl.config.schema import ApparatusConfig
 from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
 from gctl.logfile import CampaignLog
 from gctl.protocol.apparatus import coil_settings
-from gctl.protocol.client import BadReplyError, NoReplyError, Pending, RequestError, RigClient
+from gctl.protocol.client import (
+    DEFAULT_TIMEOUTS_S,
+    BadReplyError,
+    NoReplyError,
+    Pending,
+    RequestError,
+    RigClient,
+)
 from gctl.protocol.keys import Device, node_wildcard, state_wildcard
 from gctl.protocol.messages import (
     CoilSettings,
@@ -98,7 +105,7 @@ class Sequencer:
         self.plan = plan
         self.cfg = cfg
         self.predictions = predictions
-        self.rig = RigClient(session, plan.rig)
+        self.rig = RigClient(session, plan.rig, {**DEFAULT_TIMEOUTS_S, "shot": plan.shot_timeout()})
         self._stop = stop
         self.progress = progress
         self._rec: Recorder | None = None

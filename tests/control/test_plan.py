@@ -9,7 +9,7 @@ import pytest
 from gctl.config.loader import ConfigError, load_apparatus
 from gctl.limits import CoilLimits, RamanLimits, Range, SourceMassLimits
 from gctl.sequencer import schedule
-from gctl.sequencer.plan import load_plan
+from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S, load_plan
 
 
 def test_default_plan_is_valid_and_sized() -> None:
@@ -37,12 +37,22 @@ def test_measurement_blocks_follow_the_pattern() -> None:
         ("scan.offsets_hz=[1.0, 1.0]", "scan.offsets_hz"),
         ("measurement.shots_per_block=3", "measurement.shots_per_block"),
         ("window=0", "window"),
+        ("shot_timeout_s=0", "shot_timeout_s"),
         ("nonsense=1", "nonsense: unknown field"),
     ],
 )
 def test_bad_plans_name_the_field(override: str, field: str) -> None:
     with pytest.raises(ConfigError, match=field):
         load_plan(None, [override])
+
+
+def test_shot_timeout_covers_the_window_at_the_rigs_pace() -> None:
+    """The last of ``window`` triggers in flight is answered ~window x cycle time after it is
+    sent: the default timeout is that plus SHOT_TIMEOUT_MARGIN_S; an explicit value wins."""
+    plan, _ = load_plan(None, ["window=32", "timing.cycle_time_s=1.5"])
+    assert plan.shot_timeout() == SHOT_TIMEOUT_MARGIN_S + 48.0
+    plan, _ = load_plan(None, ["window=32", "shot_timeout_s=12.5"])
+    assert plan.shot_timeout() == 12.5
 
 
 def test_missing_plan_file(tmp_path: Path) -> None:

@@ -18,7 +18,7 @@ from proc_utils import children
 from reliability_procs import FAST_SIM, GCTL
 
 from gctl.logfile import read_log
-from gctl.protocol.client import DEFAULT_TIMEOUTS_S
+from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S
 
 SHOTS = int(os.environ.get("GCTL_SOAK_SHOTS", "1000000"))
 PLAN = """
@@ -92,10 +92,10 @@ def test_soak(tmp_path: Path) -> None:
     assert lost == 0 and report["duplicates"] == 0
     assert json.loads(out_path.read_text())["status"] == "completed"
     # No growth in the steady state. Zenoh keeps each query's state until its timeout (the shot
-    # timeout, 30 s) even after the reply (~1.1 kB per query, measured), so the campaign process
-    # grows for the first 30 s of a fast run and then levels off (rate x timeout): compare the
-    # quarters of the samples taken after that horizon.
-    steady = [s for s in running if s[0] >= DEFAULT_TIMEOUTS_S["shot"] + 5]
+    # timeout, 30 s for an embedded simulator) even after the reply (~0.75 kB per query), so the
+    # campaign process grows for the first 30 s of a fast run and then levels off (rate x
+    # timeout): compare the quarters of the samples taken after that horizon.
+    steady = [s for s in running if s[0] >= SHOT_TIMEOUT_MARGIN_S + 5]
     assert len(steady) >= 8, "run too short to reach the steady state (use >= 3e5 shots)"
     quarter = len(steady) // 4
     for col in (1, 2):

@@ -45,6 +45,24 @@ def test_results_in_job_order_with_progress(pool: Executor) -> None:
     assert InlineExecutor().map(jobs) == [i * i for i in range(7)]
 
 
+def _module_loaded(name: str) -> tuple[int, bool]:
+    import os
+    import sys
+
+    return os.getpid(), name in sys.modules
+
+
+def test_workers_ready_and_preloaded() -> None:
+    """After wait_ready every worker is up and has imported its preload (pool: in the
+    initializer; Dask: Client.run at connect), before any job of ours."""
+    name = "wave"  # a module nothing here imports
+    for make in (PoolExecutor, lambda n, preload: DaskExecutor(workers=n, preload=preload)):
+        with make(2, preload=(name,)) as ex:
+            ex.wait_ready()
+            seen = ex.map([partial(_module_loaded, name) for _ in range(8)])
+            assert all(loaded for _, loaded in seen)
+
+
 def _figures_bytes(s: Sensitivities) -> bytes:
     """Every array of every Figures of both studies."""
     figs = [f for r in s.phi_r.rows + s.phi_b.rows for f in (r.phi_r, r.phi_b) if f is not None]
