@@ -2,13 +2,16 @@
 and a 5^5 factorial sweep that is killed and resumed.
 
 Run: .venv/bin/python benchmarks/bench_scale.py [--preset config2] [--atoms 1000] [--seeds 4]
-     [--sweep-atoms 1000] [--kill-at 60] [--no-sweep]
-Tables: the whole command (optimizers and Monte Carlo, executor start-up included) for one
-configuration; scaling efficiency = T(1 worker) / (2 T(2 workers)), target >= 80 %; the three
-results must be identical bit for bit. Sweep: `gctl model sweep` over five cloud fields, 5 values
-each (3125 points, 1000 atoms per cloud, 2 workers, 125 fragments), SIGKILLed once --kill-at
-fragments are written, then run again: it resumes from the fragments written and completes. On
-a shared 2-core machine the figures depend on the other jobs (the load average is printed).
+     [--rounds 3] [--sweep-atoms 1000] [--kill-at 60] [--no-sweep]
+Tables: the whole command (optimizers and Monte Carlo) for one configuration, timed from the
+moment the workers are up and have imported the job modules (start-up printed apart); each
+executor --rounds times, interleaved, best run reported (medians beside it); scaling efficiency
+= T(1 worker) / (2 T(2 workers)), target >= 80 %; the results must be identical bit for bit.
+Beside it: the machine's own ceiling (a pure-CPU loop, 1 vs 2 processes) and the share of CPU
+time the hypervisor stole while the tables ran. Sweep: `gctl model sweep` over five cloud
+fields, 5 values each (3125 points, 1000 atoms per cloud, 2 workers, 125 fragments), SIGKILLed
+once --kill-at fragments are written, then run again: it resumes from the fragments written and
+completes.
 """
 
 from __future__ import annotations
@@ -19,10 +22,12 @@ import io
 import json
 import os
 import signal
+import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import pyarrow.parquet as pq
@@ -30,7 +35,7 @@ import pyarrow.parquet as pq
 from gctl.cli.model_studies import PRELOAD, run_tables
 from gctl.config import load_apparatus
 from gctl.config.montecarlo import MonteCarloSettings
-from gctl.executor import import_modules, make_executor
+from gctl.executor import PoolExecutor, import_modules, make_executor
 
 GCTL = str(Path(sys.executable).with_name("gctl"))
 AXES = (
@@ -42,35 +47,73 @@ AXES = (
 )
 
 
-def time_tables(preset: str, settings: MonteCarloSettings) -> None:
+RUNS = {"1 local worker": ("local", 1), "2 local workers": ("local", 2)}
+RUNS["2 Dask workers"] = ("dask-local", 2)
+
+
+def cpu_steal_ticks() -> tuple[int, int]:
+    """(steal, total) jiffies of all CPUs from /proc/stat: time the hypervisor gave others."""
+    fields = [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
+    return fields[7], sum(fields)
+
+
+def _spin(n: int) -> float:
+    t0 = time.perf_counter()
+    total = 0
+    for i in range(n):
+        total += i * i
+    return time.perf_counter() - t0
+
+
+def hardware_ceiling(n: int = 20_000_000) -> float:
+    """Efficiency of 2 processes on 2 CPUs for a pure-CPU loop: T(1 copy) / T(2 copies at once),
+    the best any executor can do on this machine."""
+    with PoolExecutor(2) as ex:
+        ex.wait_ready()
+        one = ex.map([partial(_spin, n)])[0]
+        two = ex.map([partial(_spin, n)] * 2)
+    return one / max(two)
+
+
+def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
+    """Each executor ``rounds`` times, interleaved (1, 2, Dask, 1, 2, Dask, ...): the shortest
+    run of each is the figure, as the hypervisor's steal comes and goes."""
     cfg = load_apparatus(preset)
     import_modules(PRELOAD)  # as the workers do at start: imports are start-up, here as there
-    runs = {"1 local worker": ("local", 1), "2 local workers": ("local", 2)}
-    runs["2 Dask workers"] = ("dask-local", 2)
-    seconds, startup, tables = {}, {}, {}
-    for label, (kind, workers) in runs.items():
-        t0 = time.perf_counter()
-        with (
-            make_executor(kind, workers, preload=PRELOAD) as ex,
-            contextlib.redirect_stderr(io.StringIO()),
-        ):
-            ex.wait_ready()
-            t1 = time.perf_counter()
-            tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
-        seconds[label] = time.perf_counter() - t1
-        startup[label] = t1 - t0
-    one = seconds["1 local worker"]
-    print(f"Tables 1, 4, {6 if preset == 'config2' else 5}, 7 for {preset} "
-          f"({settings.n_atoms} atoms/cloud, {settings.n_seeds} seeds):")  # fmt: skip
-    print("  " + "  ".join(f"{label:>16s}" for label in seconds))
-    print("  " + "  ".join(f"{s:15.1f}s" for s in seconds.values()))
-    print(
-        "  " + "  ".join(f"{one / (2 * s) if '2' in k else 1.0:15.0%} " for k, s in seconds.items())
-    )
-    print("  " + "  ".join(f"{s:9.1f}s start" for s in startup.values()) + "  (not in the above)")
+    seconds: dict[str, list[float]] = {label: [] for label in RUNS}
+    startup: dict[str, list[float]] = {label: [] for label in RUNS}
+    tables = {}
+    steal0 = cpu_steal_ticks()
+    for _ in range(rounds):
+        for label, (kind, workers) in RUNS.items():
+            t0 = time.perf_counter()
+            with (
+                make_executor(kind, workers, preload=PRELOAD) as ex,
+                contextlib.redirect_stderr(io.StringIO()),
+            ):
+                ex.wait_ready()
+                t1 = time.perf_counter()
+                tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
+            seconds[label].append(time.perf_counter() - t1)
+            startup[label].append(t1 - t0)
+    steal1 = cpu_steal_ticks()
+    best = {label: min(v) for label, v in seconds.items()}
+    one = best["1 local worker"]
+    table = 6 if preset == "config2" else 5
+    print(f"Tables 1, 4, {table}, 7 for {preset} ({settings.n_atoms} atoms/cloud, "
+          f"{settings.n_seeds} seeds), best of {rounds}:")  # fmt: skip
+    print("  " + "  ".join(f"{label:>16s}" for label in best))
+    print("  " + "  ".join(f"{s:15.1f}s" for s in best.values()))
+    print("  " + "  ".join(f"{one / (2 * s) if '2' in k else 1.0:15.0%} " for k, s in best.items()))
+    print("  " + "  ".join(f"{statistics.median(v):8.1f}s median" for v in seconds.values()))
+    starts = "  ".join(f"{min(v):9.1f}s start" for v in startup.values())
+    print(f"  {starts}  (not in the above)")
     same = all(t == tables["1 local worker"] for t in tables.values())
     print(f"  scaling efficiency at 2 workers (target >= 80 %); results identical: {same}")
-    print(f"  load average at the end: {os.getloadavg()[0]:.1f} (other jobs share the CPUs)")
+    steal = (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1)
+    print(f"  hardware ceiling (a pure-CPU loop in 2 processes at once): {hardware_ceiling():.0%}")
+    print(f"  CPU time stolen by the hypervisor during the runs: {steal:.0%}; "
+          f"load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
 
 
 def sweep(atoms: int, kill_at: int) -> None:
@@ -107,9 +150,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--sweep-atoms", type=int, default=1000)
     parser.add_argument("--kill-at", type=int, default=60, help="fragments before the kill")
+    parser.add_argument("--rounds", type=int, default=3, help="runs of each executor")
     parser.add_argument("--no-sweep", action="store_true")
     args = parser.parse_args()
-    time_tables(args.preset, MonteCarloSettings(n_atoms=args.atoms, n_seeds=args.seeds))
+    settings = MonteCarloSettings(n_atoms=args.atoms, n_seeds=args.seeds)
+    time_tables(args.preset, settings, args.rounds)
     if not args.no_sweep:
         sweep(args.sweep_atoms, args.kill_at)
 

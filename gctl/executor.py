@@ -156,6 +156,22 @@ class PoolExecutor(Executor):
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
+NANNY_ENVIRON = "distributed.nanny.pre-spawn-environ"
+# The worker's statistical profiler samples every thread's stack each 10 ms under the GIL.
+WORKER_CONFIG: dict[str, object] = {"distributed.worker.profile.enabled": False}
+
+
+def worker_environ() -> dict[str, object]:
+    """Dask's environment for new worker processes without ``MALLOC_TRIM_THRESHOLD_``: Dask
+    sets it to 65536, which pins glibc's mmap threshold, so every temporary array over 128 kB
+    is a fresh mmap (page faults): the Monte Carlo jobs ran 38 % slower with it (measured)."""
+    import dask
+
+    environ = dict(dask.config.get(NANNY_ENVIRON, {}))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    return environ
+
+
 class DaskExecutor(Executor):
     """Jobs on a Dask cluster: the one at ``scheduler`` (``tcp://HOST:PORT``), or a
     ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 started here; every
@@ -164,18 +180,20 @@ class DaskExecutor(Executor):
     def __init__(
         self, scheduler: str | None = None, workers: int | None = None, preload: Sequence[str] = ()
     ) -> None:
+        import dask
         from distributed import Client, LocalCluster
 
         self._cluster: Any = None
         if scheduler is None:
-            self._cluster = LocalCluster(
-                n_workers=workers or cpu_count(),
-                threads_per_worker=1,
-                processes=True,
-                host="127.0.0.1",
-                dashboard_address=None,
-                silence_logs=logging.WARNING,
-            )
+            with dask.config.set(WORKER_CONFIG | {NANNY_ENVIRON: worker_environ()}):
+                self._cluster = LocalCluster(
+                    n_workers=workers or cpu_count(),
+                    threads_per_worker=1,
+                    processes=True,
+                    host="127.0.0.1",
+                    dashboard_address=None,
+                    silence_logs=logging.WARNING,
+                )
         self._client: Any = None
         try:
             self._client = Client(self._cluster or scheduler, timeout=10)
