@@ -156,20 +156,15 @@ class PoolExecutor(Executor):
         self._pool.shutdown(wait=True, cancel_futures=True)
 
 
-NANNY_ENVIRON = "distributed.nanny.pre-spawn-environ"
-# The worker's statistical profiler samples every thread's stack each 10 ms under the GIL.
-WORKER_CONFIG: dict[str, object] = {"distributed.worker.profile.enabled": False}
-
-
-def worker_environ() -> dict[str, object]:
-    """Dask's environment for new worker processes without ``MALLOC_TRIM_THRESHOLD_``: Dask
-    sets it to 65536, which pins glibc's mmap threshold, so every temporary array over 128 kB
-    is a fresh mmap (page faults): the Monte Carlo jobs ran 38 % slower with it (measured)."""
-    import dask
-
-    environ = dict(dask.config.get(NANNY_ENVIRON, {}))
-    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
-    return environ
+# Config of the LocalCluster's workers (deploy/dask/gctl-workers.yaml says the same for a lab
+# cluster's). Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536, which pins glibc's mmap threshold:
+# every temporary array over 128 kB is a fresh mmap (page faults), and the Monte Carlo jobs ran
+# 45 % slower with it (measured); None unsets it (Dask's own rule). The statistical profiler
+# samples every thread's stack each 10 ms under the GIL.
+WORKER_CONFIG: dict[str, object] = {
+    "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
+    "distributed.worker.profile.enabled": False,
+}
 
 
 class DaskExecutor(Executor):
@@ -185,13 +180,13 @@ class DaskExecutor(Executor):
 
         self._cluster: Any = None
         if scheduler is None:
-            with dask.config.set(WORKER_CONFIG | {NANNY_ENVIRON: worker_environ()}):
+            with dask.config.set(WORKER_CONFIG):
                 self._cluster = LocalCluster(
                     n_workers=workers or cpu_count(),
                     threads_per_worker=1,
                     processes=True,
                     host="127.0.0.1",
-                    dashboard_address=None,
+                    dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
                     silence_logs=logging.WARNING,
                 )
         self._client: Any = None

@@ -5,15 +5,18 @@ from __future__ import annotations
 
 from collections.abc import Iterator
 from functools import partial
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
+import yaml
 
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.paper_study import Sensitivities, sensitivities
 from analysis.model.sweep import Axis, Sweep, SweepSettings
 from gctl.config.montecarlo import MonteCarloSettings
-from gctl.executor import DaskExecutor, Executor, InlineExecutor, PoolExecutor
+from gctl.executor import WORKER_CONFIG, DaskExecutor, Executor, InlineExecutor, PoolExecutor
 
 SETTINGS = MonteCarloSettings(n_atoms=60, n_seeds=2)
 
@@ -50,6 +53,27 @@ def _module_loaded(name: str) -> tuple[int, bool]:
     import sys
 
     return os.getpid(), name in sys.modules
+
+
+def _malloc_env() -> str | None:
+    import os
+
+    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+
+
+def test_dask_workers_keep_glibcs_dynamic_mmap_threshold(dask: Executor) -> None:
+    """Dask's MALLOC_TRIM_THRESHOLD_ slows the Monte Carlo ~45 %: unset in the LocalCluster's
+    workers, and the cluster config for lab workers says the same as WORKER_CONFIG."""
+    assert dask.map([_malloc_env] * 4) == [None] * 4
+    path = Path(__file__).parents[2] / "deploy" / "dask" / "gctl-workers.yaml"
+
+    def flat(tree: dict[str, Any], prefix: str = "") -> dict[str, object]:
+        out: dict[str, object] = {}
+        for k, v in tree.items():
+            out |= flat(v, f"{prefix}{k}.") if isinstance(v, dict) else {f"{prefix}{k}": v}
+        return out
+
+    assert flat(yaml.safe_load(path.read_text())) == WORKER_CONFIG
 
 
 def test_workers_ready_and_preloaded() -> None:
