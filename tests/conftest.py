@@ -1,11 +1,18 @@
-"""Shared fixtures: resolved presets and their apparatus models (built once per session)."""
+"""Shared fixtures: resolved presets and their apparatus models (built once per session). The
+session's field maps go to a cache of its own (GCTL_CACHE_DIR, inherited by the processes the
+tests start), so a run neither reads nor fills the user's cache."""
 
 from __future__ import annotations
+
+import os
+import tempfile
 
 import pytest
 
 from analysis.model.apparatus import ApparatusModel
 from gctl.config import ApparatusConfig, load_apparatus
+
+os.environ["GCTL_CACHE_DIR"] = tempfile.mkdtemp(prefix="gctl-test-cache-")
 
 
 @pytest.fixture(scope="session")

@@ -8,13 +8,15 @@ of interferometer.py; a gradiometer phase is upper-cloud mean minus lower-cloud 
 from __future__ import annotations
 
 import logging
+import sys
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model.fieldmap import FieldMap
+from analysis.model import interferometer, kernels, trajectories
+from analysis.model.fieldmap_cache import cached_build, cached_float
 from analysis.model.geometry import Cylinders, cylinders_at
 from analysis.model.gravity import ExactField, FastField
 from analysis.model.interferometer import (
@@ -31,6 +33,9 @@ Array = NDArray[np.float64]
 Cloud = Literal["upper", "lower"]
 Position = Literal["close", "far"]
 log = logging.getLogger(__name__)
+# The code behind the field-map check (a cached result is keyed by it): the probe atoms and the
+# check here, the phase integrals, the compiled map.
+CHECK_CODE = (sys.modules[__name__], interferometer, kernels, trajectories)
 
 # Order of the standard-normal rows used to draw a cloud (common random numbers rely on it).
 NORMAL_ROWS = ("x", "y", "z", "vx", "vy", "vz")
@@ -138,7 +143,7 @@ class ApparatusModel:
         if num.gravity_method == "fast":
             return GravitySource(cyl, "fast", exact, fast=FastField(cyl, exact.G_m3_kg_s2))
         z_lo, z_hi = self._trajectory_range_m()
-        fmap = FieldMap.build(
+        fmap, map_key = cached_build(
             exact,
             z_lo,
             z_hi,
@@ -148,7 +153,12 @@ class ApparatusModel:
             num.fieldmap_r_max_m,
         )
         compiled = CompiledFieldMap(fmap)
-        worst = self._map_check_rad(exact, compiled)
+        check = ("map check", map_key, self._probe_atoms(), self.timing, self.quadrature)
+        worst = cached_float(
+            (*check, self.m_over_hbar_s_m2),
+            CHECK_CODE,
+            lambda: self._map_check_rad(exact, compiled),
+        )
         if worst > num.fieldmap_tolerance_rad:
             log.warning(
                 "field map differs from the exact sum by %.3g rad at probe atoms (> %.3g); "

@@ -1,0 +1,155 @@
+"""Field maps kept on disk: ``FieldMap.build`` runs once per source geometry and machine, not once
+per process (each Monte Carlo worker, each CLI command).
+
+A map is stored as ``<sha256>.npz`` under ``$GCTL_CACHE_DIR`` (default
+``$XDG_CACHE_HOME/gctl/fieldmaps``, i.e. ``~/.cache/gctl/fieldmaps``; ``GCTL_CACHE_DIR=off``
+disables the cache). The key hashes everything the map depends on: every cylinder's numbers
+(bytes), G, the azimuth nodes, the tabulated interval, order, nodes, segment and r_max, and
+the source of the modules that compute it (fieldmap, gravity, cylinder), so an edit to the
+physics code never reads an old map. Writes are atomic (temporary file, then
+``os.replace``); an unreadable or inconsistent file is rebuilt and replaced. A loaded map is
+the very arrays the build wrote, so results are bit-identical with and without the cache.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import hashlib
+import os
+import tempfile
+import zipfile
+from collections.abc import Callable, Sequence
+from dataclasses import fields, is_dataclass
+from functools import cache
+from pathlib import Path
+from types import ModuleType
+from typing import IO, Any
+
+import numpy as np
+
+from analysis.model import cylinder, fieldmap, gravity
+from analysis.model.fieldmap import FieldMap
+from analysis.model.gravity import ExactField
+
+ENV = "GCTL_CACHE_DIR"
+_CODE = (fieldmap, gravity, cylinder)  # the modules whose results a map holds
+
+
+def cache_dir() -> Path | None:
+    """Where maps are kept (None: caching off)."""
+    env = os.environ.get(ENV)
+    if env == "off":
+        return None
+    if env:
+        return Path(env)
+    base = os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache"
+    return Path(base) / "gctl" / "fieldmaps"
+
+
+@cache
+def _code_digest(modules: tuple[ModuleType, ...]) -> bytes:
+    h = hashlib.sha256()
+    for module in modules:
+        assert module.__file__ is not None
+        h.update(Path(module.__file__).read_bytes())
+    return h.digest()
+
+
+def _update(h: Any, part: object) -> None:
+    if isinstance(part, np.ndarray):
+        h.update(np.ascontiguousarray(part).tobytes())
+    elif is_dataclass(part) and any(
+        isinstance(getattr(part, f.name), np.ndarray) for f in fields(part)
+    ):
+        for f in fields(part):
+            _update(h, getattr(part, f.name))
+    else:  # numbers, strings, dataclasses of numbers: repr round-trips floats exactly
+        h.update(repr(part).encode())
+    h.update(b"\0")
+
+
+def key_of(parts: Sequence[object], modules: Sequence[ModuleType]) -> str:
+    """sha256 of ``parts`` (arrays by their bytes, dataclasses of arrays field by field, other
+    values by repr) and of the source of ``modules``."""
+    h = hashlib.sha256(_code_digest(tuple(modules)))
+    for part in parts:
+        _update(h, part)
+    return h.hexdigest()
+
+
+def _load(path: Path, G_m3_kg_s2: float) -> FieldMap | None:
+    try:
+        with np.load(path) as data:
+            head = data["head"]
+            n = int(head[2])
+            coefficients = tuple(np.ascontiguousarray(data[f"c{k}"]) for k in range(n))
+    except (OSError, EOFError, KeyError, ValueError, IndexError, zipfile.BadZipFile):
+        return None
+    if head[3] != G_m3_kg_s2:
+        return None
+    return FieldMap(float(head[0]), float(head[1]), coefficients, G_m3_kg_s2)
+
+
+def _save_map(out: IO[bytes], fmap: FieldMap) -> None:
+    head = np.array([fmap.z_min_m, fmap.segment_m, len(fmap.coefficients), fmap.G_m3_kg_s2])
+    np.savez(out, head=head, **{f"c{k}": c for k, c in enumerate(fmap.coefficients)})
+
+
+def _store(path: Path, write: Callable[[IO[bytes]], None]) -> None:
+    """``write`` into a temporary file next to ``path``, then rename it to ``path`` (atomic)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as out:
+            write(out)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def cached_build(
+    field: ExactField,
+    z_min_m: float,
+    z_max_m: float,
+    order: int,
+    nodes: int,
+    segment_m: float,
+    r_max_m: float,
+) -> tuple[FieldMap, str]:
+    """``FieldMap.build(...)``, read from the cache when it holds this map; and the map's key."""
+    args = (z_min_m, z_max_m, order, nodes, segment_m, r_max_m)
+    key = key_of((field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *args), _CODE)
+    path = _path(f"{key}.npz")
+    if path is not None and path.exists():
+        hit = _load(path, field.G_m3_kg_s2)
+        if hit is not None:
+            return hit, key
+    fmap = FieldMap.build(field, *args)
+    if path is not None:
+        with contextlib.suppress(OSError):  # a read-only or full cache costs time, not results
+            _store(path, lambda out: _save_map(out, fmap))
+    return fmap, key
+
+
+def cached_float(
+    parts: Sequence[object], modules: Sequence[ModuleType], compute: Callable[[], float]
+) -> float:
+    """``compute()``, a pure function of ``parts`` and the code of ``modules``, read from the
+    cache when it holds it."""
+    path = _path(f"{key_of(parts, modules)}.npy")
+    if path is not None and path.exists():
+        with contextlib.suppress(OSError, EOFError, ValueError):
+            value = np.load(path)
+            if value.shape == ():
+                return float(value)
+    result = compute()
+    if path is not None:
+        with contextlib.suppress(OSError):
+            _store(path, lambda out: np.save(out, np.float64(result)))
+    return result
+
+
+def _path(name: str) -> Path | None:
+    where = cache_dir()
+    return where / name if where is not None else None

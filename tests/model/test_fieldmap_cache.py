@@ -1,0 +1,95 @@
+"""The on-disk field-map cache: a loaded map is the built one bit for bit, any change of
+geometry, arguments or code gives another key, a damaged file is rebuilt, and it can be off."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from analysis.model import cylinder, fieldmap, fieldmap_cache, gravity
+from analysis.model.apparatus import ApparatusModel
+from analysis.model.fieldmap import FieldMap
+from analysis.model.fieldmap_cache import cached_build, cached_float, key_of
+from analysis.model.geometry import Cylinders
+from analysis.model.gravity import ExactField
+from gctl.config import ApparatusConfig
+
+ARGS = (-0.5, -0.2, 3, 16, 0.01, 0.01)  # z range, order, nodes, segment, r_max
+
+
+@pytest.fixture()
+def field() -> ExactField:
+    one = np.ones(1)
+    cyl = Cylinders(0 * one, 0 * one, 0.1 * one, 0.05 * one, 0.1 * one, 19000 * one)
+    return ExactField(cyl, 6.674e-11)
+
+
+@pytest.fixture()
+def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    monkeypatch.setenv(fieldmap_cache.ENV, str(tmp_path))
+    return tmp_path
+
+
+def _same(a: FieldMap, b: FieldMap) -> bool:
+    return (a.z_min_m, a.segment_m, a.G_m3_kg_s2) == (b.z_min_m, b.segment_m, b.G_m3_kg_s2) and all(
+        x.tobytes() == y.tobytes() for x, y in zip(a.coefficients, b.coefficients, strict=True)
+    )
+
+
+def test_loaded_map_is_the_built_one(field: ExactField, cache: Path, monkeypatch) -> None:
+    built, key = cached_build(field, *ARGS)
+    assert _same(built, FieldMap.build(field, *ARGS))
+    assert [p.name for p in cache.iterdir()] == [f"{key}.npz"]
+
+    def no_build(*_a: object, **_k: object) -> FieldMap:
+        raise AssertionError("built again")
+
+    monkeypatch.setattr(FieldMap, "build", no_build)
+    loaded, again = cached_build(field, *ARGS)
+    assert again == key and _same(loaded, built)
+
+
+def test_key_follows_geometry_arguments_and_code(field: ExactField, cache: Path) -> None:
+    key = cached_build(field, *ARGS)[1]
+    moved = replace(field.cylinders, z_m=field.cylinders.z_m + 1e-12)
+    assert cached_build(ExactField(moved, field.G_m3_kg_s2), *ARGS)[1] != key
+    assert cached_build(field, *ARGS[:-1], 0.011)[1] != key
+    parts = (field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *ARGS)
+    assert key_of(parts, (fieldmap, gravity, cylinder)) == key
+    assert key_of(parts, (fieldmap, gravity)) != key  # other code, other key
+
+
+def test_damaged_file_is_rebuilt(field: ExactField, cache: Path) -> None:
+    built, key = cached_build(field, *ARGS)
+    path = cache / f"{key}.npz"
+    path.write_bytes(path.read_bytes()[:100])  # truncated
+    again, _ = cached_build(field, *ARGS)
+    assert _same(again, built)
+    assert _same(cached_build(field, *ARGS)[0], built)  # and the file was replaced
+    assert not list(cache.glob("*.tmp"))
+
+
+def test_off_writes_nothing(field: ExactField, tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setenv(fieldmap_cache.ENV, "off")
+    monkeypatch.chdir(tmp_path)
+    assert fieldmap_cache.cache_dir() is None
+    cached_build(field, *ARGS)
+    assert cached_float(("x",), (fieldmap,), lambda: 2.5) == 2.5
+    assert not list(tmp_path.iterdir())
+
+
+def test_model_phases_identical_with_a_warm_cache(cfg2: ApparatusConfig, cache: Path) -> None:
+    """A model from a cold cache (build, check, store) and one from the warm cache (load):
+    the same map check and the same phases bit for bit."""
+    cold = ApparatusModel(cfg2)
+    atoms = cold.sample_atoms("upper", np.random.default_rng(1), 50)
+    phase = cold.source_phase_rad(atoms, "close")
+    assert sorted(p.suffix for p in cache.iterdir()) == [".npy", ".npz"]
+    warm = ApparatusModel(cfg2)
+    assert warm.source_phase_rad(atoms, "close").tobytes() == phase.tobytes()
+    src_cold, src_warm = cold.source("close"), warm.source("close")
+    assert src_cold is not None and src_warm is not None
+    assert src_warm.map_check_rad == src_cold.map_check_rad
