@@ -2,11 +2,12 @@
 and a 5^5 factorial sweep that is killed and resumed.
 
 Run: .venv/bin/python benchmarks/bench_scale.py [--preset config2] [--atoms 1000] [--seeds 4]
-     [--rounds 3] [--sweep-atoms 1000] [--kill-at 60] [--no-sweep]
+     [--rounds 5] [--sweep-atoms 1000] [--kill-at 60] [--no-sweep]
 Tables: the whole command (optimizers and Monte Carlo) for one configuration, timed from the
 moment the workers are up and have imported the job modules (start-up printed apart); each
-executor --rounds times, interleaved, best run reported (medians beside it); scaling efficiency
-= T(1 worker) / (2 T(2 workers)), target >= 80 %; the results must be identical bit for bit.
+executor --rounds times, interleaved, best and median runs reported; scaling efficiency =
+T(1 worker) / (2 T(2 workers)) within each round, median over rounds, target >= 80 %; the
+results must be identical bit for bit.
 Beside it: the machine's own ceiling (a pure-CPU loop, 1 vs 2 processes) and the share of CPU
 time the hypervisor stole while the tables ran. Sweep: `gctl model sweep` over five cloud
 fields, 5 values each (3125 points, 1000 atoms per cloud, 2 workers, 125 fragments), SIGKILLed
@@ -32,9 +33,12 @@ from pathlib import Path
 
 import pyarrow.parquet as pq
 
+from analysis.model.montecarlo import model_for
+from analysis.model.paper_study import SensitivitiesPlan
 from gctl.cli.model_studies import PRELOAD, run_tables
 from gctl.config import load_apparatus
 from gctl.config.montecarlo import MonteCarloSettings
+from gctl.config.schema import ApparatusConfig
 from gctl.executor import PoolExecutor, import_modules, make_executor
 
 GCTL = str(Path(sys.executable).with_name("gctl"))
@@ -75,9 +79,32 @@ def hardware_ceiling(n: int = 20_000_000) -> float:
     return one / max(two)
 
 
+def _monte_carlo_s(config_json: str, settings: MonteCarloSettings) -> float:
+    """Seconds for every Monte Carlo job of the tables, run one after the other in this process
+    (the model built first, not timed; a seed of its own, so no cached phases are reused)."""
+    model = model_for(config_json)
+    jobs = SensitivitiesPlan.create(model, settings).jobs()
+    jobs[-1]()  # the model's field maps and Delta nu_0, outside the timing
+    t0 = time.perf_counter()
+    for job in jobs:
+        job()
+    return time.perf_counter() - t0
+
+
+def workload_ceiling(cfg: ApparatusConfig, settings: MonteCarloSettings) -> float:
+    """The same ceiling for the tables' own Monte Carlo: T(alone) / T(two copies at once)."""
+    key = cfg.model_dump_json()
+    runs = [settings.model_copy(update={"seed": settings.seed + 1000 + k}) for k in range(3)]
+    with PoolExecutor(2) as ex:
+        ex.wait_ready()
+        one = ex.map([partial(_monte_carlo_s, key, runs[0])])[0]
+        two = ex.map([partial(_monte_carlo_s, key, r) for r in runs[1:]])
+    return one / max(two)
+
+
 def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
-    """Each executor ``rounds`` times, interleaved (1, 2, Dask, 1, 2, Dask, ...): the shortest
-    run of each is the figure, as the hypervisor's steal comes and goes."""
+    """Each executor ``rounds`` times, interleaved (1, 2, Dask, 1, 2, Dask, ...), as the
+    hypervisor's steal comes and goes."""
     cfg = load_apparatus(preset)
     import_modules(PRELOAD)  # as the workers do at start: imports are start-up, here as there
     seconds: dict[str, list[float]] = {label: [] for label in RUNS}
@@ -98,20 +125,32 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
             startup[label].append(t1 - t0)
     steal1 = cpu_steal_ticks()
     best = {label: min(v) for label, v in seconds.items()}
-    one = best["1 local worker"]
     table = 6 if preset == "config2" else 5
     print(f"Tables 1, 4, {table}, 7 for {preset} ({settings.n_atoms} atoms/cloud, "
-          f"{settings.n_seeds} seeds), best of {rounds}:")  # fmt: skip
+          f"{settings.n_seeds} seeds), {rounds} rounds: best, efficiency, median")  # fmt: skip
     print("  " + "  ".join(f"{label:>16s}" for label in best))
     print("  " + "  ".join(f"{s:15.1f}s" for s in best.values()))
-    print("  " + "  ".join(f"{one / (2 * s) if '2' in k else 1.0:15.0%} " for k, s in best.items()))
+    # Efficiency per round (T1 and T2 of the same round, minutes apart at most), then the
+    # median over rounds: the host's speed drifts between rounds, much less within one.
+    ones = seconds["1 local worker"]
+    eff = {
+        k: statistics.median(a / (2 * b) for a, b in zip(ones, v, strict=True))
+        for k, v in seconds.items()
+    }
+    print("  " + "  ".join(f"{eff[k] if '2' in k else 1.0:15.0%} " for k in best))
     print("  " + "  ".join(f"{statistics.median(v):8.1f}s median" for v in seconds.values()))
+    for k, v in seconds.items():
+        print(f"  {k}, each round: " + ", ".join(f"{t:.2f}" for t in v) + " s")
     starts = "  ".join(f"{min(v):9.1f}s start" for v in startup.values())
     print(f"  {starts}  (not in the above)")
     same = all(t == tables["1 local worker"] for t in tables.values())
     print(f"  scaling efficiency at 2 workers (target >= 80 %); results identical: {same}")
     steal = (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1)
     print(f"  hardware ceiling (a pure-CPU loop in 2 processes at once): {hardware_ceiling():.0%}")
+    print(
+        "  the same for the tables' Monte Carlo jobs (all of them in each of 2 processes at "
+        f"once vs alone): {workload_ceiling(cfg, settings):.0%}"
+    )
     print(f"  CPU time stolen by the hypervisor during the runs: {steal:.0%}; "
           f"load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
 
@@ -150,7 +189,7 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=4)
     parser.add_argument("--sweep-atoms", type=int, default=1000)
     parser.add_argument("--kill-at", type=int, default=60, help="fragments before the kill")
-    parser.add_argument("--rounds", type=int, default=3, help="runs of each executor")
+    parser.add_argument("--rounds", type=int, default=5, help="runs of each executor")
     parser.add_argument("--no-sweep", action="store_true")
     args = parser.parse_args()
     settings = MonteCarloSettings(n_atoms=args.atoms, n_seeds=args.seeds)
