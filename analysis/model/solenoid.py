@@ -19,7 +19,7 @@ sheet itself (rho = a, |z| < b) B_z jumps by mu0 n I and the formula gives the m
 from __future__ import annotations
 
 import numpy as np
-from numba import vectorize
+from numba import njit, vectorize
 from numpy.typing import ArrayLike, NDArray
 
 Array = NDArray[np.float64]
@@ -29,8 +29,8 @@ _CEL_TOL = 1e-10  # relative AGM step; convergence is quadratic, so the result i
 _CEL_MAX_ITER = 64
 
 
-@vectorize(["float64(float64, float64, float64, float64)"], nopython=True, cache=True)
-def cel(kc: float, p: float, c: float, s: float) -> float:  # pragma: no cover - compiled
+@njit(cache=True)
+def _cel(kc: float, p: float, c: float, s: float) -> float:  # pragma: no cover - compiled
     """Bulirsch's generalized complete elliptic integral, a compiled numpy ufunc (broadcasts).
 
     cel(kc, p, c, s) = int_0^{pi/2} (c cos^2 t + s sin^2 t)
@@ -82,6 +82,38 @@ def cel(kc: float, p: float, c: float, s: float) -> float:  # pragma: no cover -
     return 0.5 * np.pi * (ss + cc * em) / (em * (em + pp))
 
 
+cel = vectorize(["float64(float64, float64, float64, float64)"], nopython=True, cache=True)(
+    _cel.py_func
+)
+cel.__doc__ = _cel.__doc__
+
+
+@njit(cache=True)
+def _field_kernel(x, y, z, a, b, b0, zc, bx, by, bz):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """solenoid_field_t point by point (the same operations in the same order, no temporaries)."""
+    for i in range(x.size):
+        rho = np.hypot(x[i], y[i])
+        zr = z[i] - zc
+        gamma = (a - rho) / (a + rho)
+        b_rho = 0.0
+        b_z = 0.0
+        for sign in (1.0, -1.0):
+            z_pm = zr + sign * b
+            d_plus = np.sqrt(z_pm * z_pm + (rho + a) ** 2)
+            kc = np.sqrt(z_pm * z_pm + (a - rho) ** 2) / d_plus
+            b_rho += sign * (a / d_plus) * _cel(kc, 1.0, 1.0, -1.0)
+            b_z += sign * (z_pm / d_plus) * _cel(kc, gamma * gamma, 1.0, gamma)
+        b_rho *= b0
+        b_z *= b0 * a / (a + rho)
+        if rho > 0.0:
+            bx[i] = b_rho * (x[i] / rho)
+            by[i] = b_rho * (y[i] / rho)
+        else:
+            bx[i] = 0.0
+            by[i] = 0.0
+        bz[i] = b_z
+
+
 def solenoid_field_t(
     x_m: ArrayLike,
     y_m: ArrayLike,
@@ -97,25 +129,11 @@ def solenoid_field_t(
     Points broadcast against each other; the coil axis is the z axis of the frame of the points.
     """
     x, y, z = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x_m, y_m, z_m)))
-    a = radius_m
-    b = 0.5 * length_m
-    rho = np.hypot(x, y)
-    zr = z - center_z_m
+    flat = [np.ascontiguousarray(v).ravel() for v in (x, y, z)]
+    bx, by, bz = (np.empty(flat[0].size) for _ in range(3))
     b0 = MU0_H_M * turns_per_m * current_a / np.pi
-    gamma = (a - rho) / (a + rho)
-    b_rho = np.zeros_like(rho)
-    b_z = np.zeros_like(rho)
-    for sign, z_pm in ((1.0, zr + b), (-1.0, zr - b)):
-        d_plus = np.sqrt(z_pm * z_pm + (rho + a) ** 2)
-        kc = np.sqrt(z_pm * z_pm + (a - rho) ** 2) / d_plus
-        b_rho += sign * (a / d_plus) * cel(kc, 1.0, 1.0, -1.0)
-        b_z += sign * (z_pm / d_plus) * cel(kc, gamma * gamma, 1.0, gamma)
-    b_rho *= b0
-    b_z *= b0 * a / (a + rho)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        cos_phi = np.where(rho > 0.0, x / rho, 0.0)
-        sin_phi = np.where(rho > 0.0, y / rho, 0.0)
-    return b_rho * cos_phi, b_rho * sin_phi, b_z
+    _field_kernel(*flat, radius_m, 0.5 * length_m, b0, center_z_m, bx, by, bz)
+    return bx.reshape(x.shape), by.reshape(x.shape), bz.reshape(x.shape)
 
 
 def solenoid_axis_field_t(
