@@ -110,7 +110,7 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     seconds: dict[str, list[float]] = {label: [] for label in RUNS}
     startup: dict[str, list[float]] = {label: [] for label in RUNS}
     tables = {}
-    steal0 = cpu_steal_ticks()
+    stolen: dict[str, list[tuple[int, int]]] = {label: [] for label in RUNS}
     for _ in range(rounds):
         for label, (kind, workers) in RUNS.items():
             t0 = time.perf_counter()
@@ -120,10 +120,12 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
             ):
                 ex.wait_ready()
                 t1 = time.perf_counter()
+                s0 = cpu_steal_ticks()
                 tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
+                s1 = cpu_steal_ticks()
             seconds[label].append(time.perf_counter() - t1)
             startup[label].append(t1 - t0)
-    steal1 = cpu_steal_ticks()
+            stolen[label].append((s1[0] - s0[0], s1[1] - s0[1]))
     best = {label: min(v) for label, v in seconds.items()}
     table = 6 if preset == "config2" else 5
     print(f"Tables 1, 4, {table}, 7 for {preset} ({settings.n_atoms} atoms/cloud, "
@@ -145,14 +147,15 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     print(f"  {starts}  (not in the above)")
     same = all(t == tables["1 local worker"] for t in tables.values())
     print(f"  scaling efficiency at 2 workers (target >= 80 %); results identical: {same}")
-    steal = (steal1[0] - steal0[0]) / max(steal1[1] - steal0[1], 1)
     print(f"  hardware ceiling (a pure-CPU loop in 2 processes at once): {hardware_ceiling():.0%}")
     print(
         "  the same for the tables' Monte Carlo jobs (all of them in each of 2 processes at "
         f"once vs alone): {workload_ceiling(cfg, settings):.0%}"
     )
-    print(f"  CPU time stolen by the hypervisor during the runs: {steal:.0%}; "
-          f"load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
+    share = {k: sum(a for a, _ in v) / max(sum(b for _, b in v), 1) for k, v in stolen.items()}
+    print("  CPU time stolen by the hypervisor while each ran: "
+          + ", ".join(f"{k} {v:.0%}" for k, v in share.items())
+          + f"; load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
 
 
 def sweep(atoms: int, kill_at: int) -> None:
