@@ -160,10 +160,14 @@ class PoolExecutor(Executor):
 # cluster's). Dask's nanny sets MALLOC_TRIM_THRESHOLD_=65536, which pins glibc's mmap threshold:
 # every temporary array over 128 kB is a fresh mmap (page faults), and the Monte Carlo jobs ran
 # 45 % slower with it (measured); None unsets it (Dask's own rule). The statistical profiler
-# samples every thread's stack each 10 ms under the GIL.
+# samples every thread's stack each 10 ms under the GIL. The event-loop tick (20 ms) and the
+# system monitor (500 ms) only feed warnings and the dashboard; slower, Dask's own processes
+# take 6 % of the 2 CPUs instead of 8-9 % (measured CPU time over the tables' jobs).
 WORKER_CONFIG: dict[str, object] = {
     "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": None,
     "distributed.worker.profile.enabled": False,
+    "distributed.admin.tick.interval": "500ms",
+    "distributed.admin.system-monitor.interval": "5s",
 }
 
 

@@ -10,3 +10,9 @@ distributed:
   worker:
     profile:
       enabled: false  # the statistical profiler samples every thread each 10 ms under the GIL
+  admin:
+    # The event-loop tick and the system monitor only feed warnings and the dashboard.
+    tick:
+      interval: 500ms
+    system-monitor:
+      interval: 5s
