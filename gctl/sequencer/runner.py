@@ -40,10 +40,9 @@ from gctl.protocol.client import (
     RequestError,
     RigClient,
 )
-from gctl.protocol.keys import Device, node_wildcard, state_wildcard
+from gctl.protocol.keys import node_wildcard, state_wildcard
 from gctl.protocol.messages import (
     CoilSettings,
-    M,
     Message,
     RamanSettings,
     ShotResult,
@@ -52,6 +51,7 @@ from gctl.protocol.messages import (
 )
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
+from gctl.sequencer.commands import DeviceCommands
 from gctl.sequencer.estimate import LiveEstimate
 from gctl.sequencer.pauses import FaultError, PauseControl, StoppedError
 from gctl.sequencer.plan import CampaignPlan
@@ -111,8 +111,7 @@ class Sequencer:
         self._rec: Recorder | None = None
         self._unlogged: list[records.Transition] = []
         self.machine = RunStateMachine(self._on_transition)
-        self._acks: dict[str, Message] = {}
-        self._requested: dict[str, Message] = {}
+        self.commands = DeviceCommands(self.rig, self._write)
         self.pauses = PauseControl(
             self.machine,
             self.rig,
@@ -120,7 +119,7 @@ class Sequencer:
             plan.resume_timeout_s,
             self._event,
             lambda note: self.progress(0, note),
-            self._requested.clear,
+            self.commands.forget,
         )
         self._logged = LoggedWork.from_log(resume_from) if resume_from else LoggedWork({}, {}, -1)
         self._resumed_scans = {s.position: s for s in resume_from.scans} if resume_from else {}
@@ -291,14 +290,16 @@ class Sequencer:
         coils = coil_settings(self.cfg.coils).model_copy(
             update={"pulse_enabled": spec.pulse_enabled}
         )
-        self._ensure("coils", coils, CoilSettings)
-        self._ensure("source_mass", SourceMassSettings(position=spec.position), SourceMassSettings)
+        self.commands.ensure("coils", coils, CoilSettings)
+        self.commands.ensure(
+            "source_mass", SourceMassSettings(position=spec.position), SourceMassSettings
+        )
         raman = RamanSettings(
             detuning_hz=detuning_hz,
             k_sign=spec.k_sign,
             T_s=self.cfg.interferometer.T_s,  # type: ignore[arg-type]
         )
-        return self._ensure("raman", raman, RamanSettings)
+        return self.commands.ensure("raman", raman, RamanSettings)
 
     def _block_record(
         self, index: int, spec: schedule.BlockSpec, ack: RamanSettings, n_shots: int
@@ -336,7 +337,7 @@ class Sequencer:
             except NoReplyError as exc:
                 missed.append(k)
                 lost = lost or str(exc)
-                self._command_error("shot", trigger, None, str(exc))
+                self.commands.log_error("shot", trigger, None, str(exc))
 
         sent = 0
         for k in left:
@@ -368,37 +369,7 @@ class Sequencer:
             )
         return shot
 
-    # ---------------------------------------------------------------- commands and records
-    def _ensure(self, device: Device, settings: M, reply_type: type[M]) -> M:
-        """Command ``settings`` unless they were the last ones commanded (and acknowledged)."""
-        if self._requested.get(device) == settings:
-            return self._acks[device]  # type: ignore[return-value]
-        self._requested.pop(device, None)
-        self._write(records.device_topic(device, "cmd"), settings)
-        try:
-            ack = self.rig.command(device, settings, reply_type)
-        except RequestError as exc:
-            self._command_error(device, settings, exc.error, str(exc))
-            raise
-        except NoReplyError as exc:
-            self._command_error(device, settings, None, str(exc))
-            raise
-        self._write(records.device_topic(device, "ack"), ack)
-        self._acks[device] = ack
-        self._requested[device] = settings
-        return ack
-
-    def _command_error(self, device: str, settings: Message, error: object, message: str) -> None:
-        self._write(
-            records.ERRORS,
-            records.CommandError(
-                device=device,
-                request=settings.model_dump_json(),
-                error=error,  # type: ignore[arg-type]
-                message=message,
-            ),
-        )
-
+    # ---------------------------------------------------------------- records
     def _write(self, topic: str, message: Message, publish_time_ns: int | None = None) -> None:
         assert self._rec is not None
         self._rec.write(topic, message, publish_time_ns)

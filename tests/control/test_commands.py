@@ -1,0 +1,73 @@
+"""DeviceCommands: settings are sent only when they change, everything again after forget(),
+and a refused or unanswered command is logged on /errors before it is raised."""
+
+from __future__ import annotations
+
+import pytest
+
+from gctl import records
+from gctl.protocol.client import NoReplyError, RequestError
+from gctl.protocol.messages import ErrorReply, Message, RamanSettings
+from gctl.sequencer.commands import DeviceCommands
+
+
+class Rig:
+    """Stands in for RigClient.command: acknowledges, or raises what it is told to."""
+
+    def __init__(self) -> None:
+        self.sent: list[Message] = []
+        self.fail: Exception | None = None
+
+    def command(self, device: str, message: Message, reply_type: type[Message]) -> Message:
+        self.sent.append(message)
+        if self.fail is not None:
+            raise self.fail
+        return message
+
+
+def raman(detuning_hz: float) -> RamanSettings:
+    return RamanSettings(detuning_hz=detuning_hz, k_sign=1, T_s=0.2)
+
+
+LIMIT = ErrorReply(code="limit", message="too far", limit="raman.detuning_hz")
+
+
+@pytest.fixture()
+def setup() -> tuple[DeviceCommands, Rig, list[tuple[str, Message]]]:
+    rig, log = Rig(), []
+    return DeviceCommands(rig, lambda topic, m: log.append((topic, m))), rig, log  # type: ignore[arg-type]
+
+
+def test_sent_once_until_forgotten(setup) -> None:
+    commands, rig, log = setup
+    a = raman(1e6)
+    b = raman(2e6)
+    assert commands.ensure("raman", a, RamanSettings) == a
+    commands.ensure("raman", a, RamanSettings)
+    assert rig.sent == [a]
+    commands.ensure("raman", b, RamanSettings)
+    commands.forget()
+    commands.ensure("raman", b, RamanSettings)
+    assert rig.sent == [a, b, b]
+    assert [t for t, _ in log] == [records.device_topic("raman", k) for k in ("cmd", "ack") * 3]
+
+
+@pytest.mark.parametrize(
+    "error, reply",
+    [
+        (RequestError("raman", LIMIT), True),
+        (NoReplyError("raman: no device answered"), False),
+    ],
+)
+def test_failures_logged_then_raised(setup, error: Exception, reply: bool) -> None:
+    commands, rig, log = setup
+    a = raman(1e6)
+    rig.fail = error
+    with pytest.raises(type(error)):
+        commands.ensure("raman", a, RamanSettings)
+    topic, logged = log[-1]
+    assert topic == records.ERRORS and isinstance(logged, records.CommandError)
+    assert logged.request == a.model_dump_json() and (logged.error is not None) == reply
+    rig.fail = None
+    commands.ensure("raman", a, RamanSettings)  # not taken as acknowledged: sent again
+    assert rig.sent == [a, a]
