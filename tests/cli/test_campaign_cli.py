@@ -10,23 +10,15 @@ import threading
 import time
 from pathlib import Path
 
-from proc_utils import children
+from proc_utils import FAST_SIM as FAST_TABLES
+from proc_utils import children, small_plan
 
 from analysis.ellipse import fit_ellipse
 from gctl.logfile import read_log
 
 GCTL = str(Path(__file__).resolve().parents[2] / ".venv" / "bin" / "gctl")
-FAST_SIM = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
-FAST_SIM += ["--analysis-atoms", "500"]
-PLAN = """
-name = "test"
-model_atoms = 300
-[scan]
-offsets_hz = [-2.0e6, 0.0, 2.0e6]
-shots_per_point = 150
-[measurement]
-shots_per_block = 100
-"""
+FAST_SIM = [*FAST_TABLES, "--analysis-atoms", "500"]
+PLAN = small_plan("test", shots_per_point=150, total_shots=None)
 G_TRUE = 6.67430e-11 * 1.01
 
 

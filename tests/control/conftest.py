@@ -5,12 +5,12 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 import pytest
+from proc_utils import FAST_SIM
 
 from gctl.backend_process import BackendProcess
 from gctl.protocol.transport import free_tcp_endpoint
 
 # Small phase tables: the tests check the plumbing, not the Monte Carlo.
-FAST_SIM = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
 
 
 @pytest.fixture(scope="session")

@@ -10,21 +10,12 @@ import sys
 from pathlib import Path
 
 from driver_procs import COIL_DRIVERS, driver, nodes
+from proc_utils import FAST_SIM, small_plan
 
 from gctl.logfile import read_log
 from gctl.protocol.transport import free_tcp_endpoint
 
-TABLES = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
-PLAN = """
-name = "mixed"
-model_atoms = 300
-[scan]
-offsets_hz = [-2.0e6, 0.0, 2.0e6]
-shots_per_point = 100
-[measurement]
-shots_per_block = 100
-total_shots = 800
-"""
+PLAN = small_plan("mixed")
 
 
 def test_campaign_with_the_pyvisa_coil_driver(tmp_path: Path) -> None:
@@ -34,7 +25,7 @@ def test_campaign_with_the_pyvisa_coil_driver(tmp_path: Path) -> None:
     hub = ["backend", "serve", "--devices", "raman,source_mass,shot", "--listen", endpoint]
     argv = [sys.executable, "-m", "gctl", "campaign", "run", str(plan), "--connect", endpoint]
     argv += ["--out", str(log_path), "--json", "--no-progress", "--analysis-atoms", "300"]
-    with nodes([*hub, *TABLES], driver(COIL_DRIVERS["scpi"], endpoint)):
+    with nodes([*hub, *FAST_SIM], driver(COIL_DRIVERS["scpi"], endpoint)):
         done = subprocess.run(argv, capture_output=True, text=True, timeout=180)
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)

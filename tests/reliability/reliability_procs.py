@@ -9,21 +9,11 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import IO
 
+from proc_utils import FAST_SIM, small_plan
+
 from gctl.backend_process import BackendProcess
 
 GCTL = [sys.executable, "-m", "gctl"]
-# Small phase tables and analysis model: the tests check the plumbing, not the Monte Carlo.
-FAST_SIM = ["--sim-set", "table.n_atoms=300", "--sim-set", "table.n_atoms_magnetic=20"]
-PLAN = """
-name = "reliability"
-model_atoms = 300
-[scan]
-offsets_hz = [-2.0e6, 0.0, 2.0e6]
-shots_per_point = 150
-[measurement]
-shots_per_block = 100
-total_shots = {total}
-"""
 
 
 def client_config(tmp: Path, user: str, password: str) -> Path:
@@ -36,7 +26,7 @@ def client_config(tmp: Path, user: str, password: str) -> Path:
 
 def write_plan(tmp_path: Path, total: int = 1600, extra: str = "") -> Path:
     path = tmp_path / "plan.toml"
-    path.write_text(extra + PLAN.format(total=total))
+    path.write_text(extra + small_plan("reliability", shots_per_point=150, total_shots=total))
     return path
 
 

@@ -12,20 +12,13 @@ from collections.abc import Iterator
 from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
+from proc_utils import small_plan
+
 from gctl.logfile import read_log
 from gctl.protocol.transport import free_tcp_endpoint
 
 GCTL = str(Path(sys.executable).with_name("gctl"))
-PLAN = """
-name = "router"
-model_atoms = 300
-[scan]
-offsets_hz = [-2.0e6, 0.0, 2.0e6]
-shots_per_point = 100
-[measurement]
-shots_per_block = 100
-total_shots = 800
-"""
+PLAN = small_plan("router")
 
 
 @contextmanager
