@@ -123,6 +123,8 @@ def _allan(d: Differences) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass(frozen=True)
 class Measurement:
+    """The measurement blocks reduced: far-minus-close units per k_eff direction and G."""
+
     differences: list[Differences]  # one per k_eff direction with >= 2 complete units
     g: GResult | None
     problems: list[str]
