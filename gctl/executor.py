@@ -28,7 +28,8 @@ import threading
 import time
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import Future, ProcessPoolExecutor, as_completed
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from functools import partial
 from multiprocessing import get_context, parent_process
 from types import TracebackType
 from typing import Any, Literal, TypeVar
@@ -44,18 +45,42 @@ def cpu_count() -> int:
     return len(os.sched_getaffinity(0))
 
 
+def run_batch(jobs: Sequence[Job[R]]) -> list[R]:
+    """Run ``jobs`` one after the other (one task of an executor)."""
+    return [job() for job in jobs]
+
+
 class Executor(ABC):
-    """Runs jobs and yields their results as they complete."""
+    """Runs jobs, in tasks of one or more consecutive jobs, and yields their results as they
+    complete."""
 
     workers: int
 
+    def batch_size(self, n_jobs: int) -> int:
+        """Jobs per task when the caller does not say: one (overridden where a task costs)."""
+        return 1
+
     @abstractmethod
-    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
-        """(index, result) of each job as it completes; unfinished jobs are cancelled when the
-        iteration stops early."""
+    def _completed_tasks(self, tasks: Sequence[Job[list[R]]]) -> Iterator[tuple[int, list[R]]]:
+        """(index, results) of each task as it completes; unfinished tasks are cancelled when
+        the iteration stops early."""
+
+    def completed(
+        self, jobs: Sequence[Job[R]], batch: int | None = None
+    ) -> Iterator[tuple[int, R]]:
+        """(index, result) of each job as its task completes (``batch`` jobs per task, default
+        ``batch_size``); unfinished jobs are cancelled when the iteration stops early."""
+        size = self.batch_size(len(jobs)) if batch is None else batch
+        if size < 1:
+            raise ValueError(f"batch must be >= 1 (got {size})")
+        starts = range(0, len(jobs), size)
+        tasks = [partial(run_batch, jobs[start : start + size]) for start in starts]
+        for task, results in self._completed_tasks(tasks):
+            for offset, result in enumerate(results):
+                yield starts[task] + offset, result
 
     def map(self, jobs: Sequence[Job[R]], progress: Progress | None = None) -> list[R]:
-        """Results in job order; ``progress(done, total)`` after each completion."""
+        """Results in job order; ``progress(done, total)`` after each completed job."""
         results: dict[int, R] = {}
         for done, (i, result) in enumerate(self.completed(jobs), 1):
             results[i] = result
@@ -89,9 +114,9 @@ class InlineExecutor(Executor):
 
     workers = 1
 
-    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
-        for i, job in enumerate(jobs):
-            yield i, job()
+    def _completed_tasks(self, tasks: Sequence[Job[list[R]]]) -> Iterator[tuple[int, list[R]]]:
+        for i, task in enumerate(tasks):
+            yield i, task()
 
     def wait_ready(self) -> None:
         """Always ready."""
@@ -138,8 +163,8 @@ class PoolExecutor(Executor):
         for _ in range(workers):  # each submit to a busy pool spawns a worker
             self._pool.submit(int)
 
-    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
-        futures: dict[Future[R], int] = {self._pool.submit(job): i for i, job in enumerate(jobs)}
+    def _completed_tasks(self, tasks: Sequence[Job[list[R]]]) -> Iterator[tuple[int, list[R]]]:
+        futures = {self._pool.submit(task): i for i, task in enumerate(tasks)}
         try:
             for future in as_completed(futures):
                 yield futures[future], future.result()
@@ -171,6 +196,13 @@ WORKER_CONFIG: dict[str, object] = {
 }
 
 
+# Dask spends about 5 ms of CPU per task between the client, the scheduler and the worker
+# (measured: 80 tasks of 0.1 s cost 0.55 s of CPU beyond the jobs, 16 tasks of 0.5 s 0.2 s), a
+# few per cent of the tables' 0.03-0.4 s jobs; so consecutive jobs go out together, in about
+# TASKS_PER_WORKER tasks per worker: few enough to amortize that, enough to balance the load.
+TASKS_PER_WORKER = 8
+
+
 class DaskExecutor(Executor):
     """Jobs on a Dask cluster: the one at ``scheduler`` (``tcp://HOST:PORT``), or a
     ``LocalCluster`` of ``workers`` single-threaded processes on 127.0.0.1 started here; every
@@ -192,6 +224,10 @@ class DaskExecutor(Executor):
                     host="127.0.0.1",
                     dashboard_address="127.0.0.1:0",  # its HTTP server: loopback, any free port
                     silence_logs=logging.WARNING,
+                    # Jobs keep no data on the workers, so there is nothing to spill; without a
+                    # limit neither the nannies nor the workers poll memory every 100 ms (half of
+                    # an idle cluster's CPU time, measured).
+                    memory_limit=0,
                 )
         self._client: Any = None
         try:
@@ -203,10 +239,14 @@ class DaskExecutor(Executor):
             self.close()
             raise
 
-    def completed(self, jobs: Sequence[Job[R]]) -> Iterator[tuple[int, R]]:
+    def batch_size(self, n_jobs: int) -> int:
+        """Enough jobs per task for TASKS_PER_WORKER tasks per worker."""
+        return max(1, -(-n_jobs // (self.workers * TASKS_PER_WORKER)))
+
+    def _completed_tasks(self, tasks: Sequence[Job[list[R]]]) -> Iterator[tuple[int, list[R]]]:
         from distributed import as_completed as dask_completed
 
-        futures = [self._client.submit(job, pure=False) for job in jobs]
+        futures = [self._client.submit(task, pure=False) for task in tasks]
         index = {f.key: i for i, f in enumerate(futures)}
         try:
             for future in dask_completed(futures):

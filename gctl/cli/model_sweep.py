@@ -73,7 +73,10 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         progress_bar(f"{cfg.name}: sweep") as bar,
     ):
         bar(len(resumed), sweep.n_chunks)
-        for done, (i, columns) in enumerate(executor.completed([job for _, job in jobs]), 1):
+        # one fragment per task: fragments are sized for resuming, and each is written as it
+        # comes back
+        tasks = executor.completed([job for _, job in jobs], batch=1)
+        for done, (i, columns) in enumerate(tasks, 1):
             store.write(jobs[i][0], columns)
             bar(len(resumed) + done, sweep.n_chunks)
     summary = {

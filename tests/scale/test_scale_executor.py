@@ -48,6 +48,20 @@ def test_results_in_job_order_with_progress(pool: Executor) -> None:
     assert InlineExecutor().map(jobs) == [i * i for i in range(7)]
 
 
+def test_batched_jobs_in_job_order_on_every_executor(pool: Executor, dask: Executor) -> None:
+    """Tasks of 1, 3 or all 7 consecutive jobs, or the executor's own choice: the same results,
+    each job's index; Dask sends about TASKS_PER_WORKER tasks per worker."""
+    jobs = [partial(_square, i) for i in range(7)]
+    for ex in (InlineExecutor(), pool, dask):
+        for batch in (1, 3, 7, None):
+            assert sorted(ex.completed(jobs, batch)) == [(i, i * i) for i in range(7)]
+    with pytest.raises(ValueError, match="batch must be >= 1"):
+        next(pool.completed(jobs, 0))
+    assert pool.batch_size(75) == 1
+    assert dask.batch_size(75) == 5  # 15 tasks on 2 workers
+    assert dask.batch_size(3) == 1
+
+
 def _module_loaded(name: str) -> tuple[int, bool]:
     import os
     import sys
