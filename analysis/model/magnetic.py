@@ -30,26 +30,44 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
-from analysis.model.solenoid import solenoid_field_t
-from analysis.model.trajectories import Array, Atoms, Quadrature, Timing, arm_offsets, center_path
+from analysis.model.solenoid import coefficient_t, field_at
+from analysis.model.trajectories import Array, Atoms, Quadrature, Timing
 from gctl.config.schema import ApparatusConfig, Coils, Constants, Solenoid
 
 GAUSS_T = 1e-4  # 1 G in tesla
 
 
-def coil_field_t(x_m: Array, y_m: Array, z_m: Array, coil: Solenoid) -> tuple[Array, Array, Array]:
-    """Field (T) of one configured solenoid at coil-frame points."""
-    return solenoid_field_t(
-        x_m,
-        y_m,
-        z_m,
-        coil.length_m,
-        coil.radius_m,
-        coil.turns_per_m,
-        coil.current_a,
-        coil.center_z_m,
-    )
+def coil_params(coil: Solenoid) -> tuple[float, float, float, float]:
+    """(radius, half-length, B0, centre) of one configured solenoid, as solenoid.field_at
+    takes them."""
+    b0 = coefficient_t(coil.turns_per_m, coil.current_a)
+    return coil.radius_m, 0.5 * coil.length_m, b0, coil.center_z_m
+
+
+@njit(cache=True, nogil=True)
+def _b2_sums(x0, y0, z0, vx, vy, vz, t, w, short_on, T, g, vr, bias, short, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """out_i = sum_j w_j (B^2(r_a) + B^2(r_b)) / 2 at node t_j of atom i, arms as in
+    trajectories.py (coil frame), the short coil added where short_on_j."""
+    for i in range(z0.shape[0]):
+        acc = 0.0
+        for j in range(t.shape[0]):
+            tj = t[j]
+            x = x0[i] + vx[i] * tj
+            y = y0[i] + vy[i] * tj
+            zc = z0[i] + vz[i] * tj - 0.5 * g * tj * tj
+            b2 = 0.0
+            for z in (zc + vr * min(tj, T), zc + vr * max(tj - T, 0.0)):
+                bx, by, bz = field_at(x, y, z, bias[0], bias[1], bias[2], bias[3])
+                if short_on[j]:
+                    sx, sy, sz = field_at(x, y, z, short[0], short[1], short[2], short[3])
+                    bx += sx
+                    by += sy
+                    bz += sz
+                b2 += bx * bx + by * by + bz * bz
+            acc += w[j] * 0.5 * b2
+        out[i] = acc
 
 
 def pulse_window_s(T_s: float, coils: Coils) -> tuple[float, float]:
@@ -59,18 +77,6 @@ def pulse_window_s(T_s: float, coils: Coils) -> tuple[float, float]:
     t_on = min(T_s + coils.pulse_start_after_pi_s, 2.0 * T_s)
     t_off = min(t_on + coils.pulse_duration_s, 2.0 * T_s)
     return t_on, t_off
-
-
-def field_squared_t2(x_m: Array, y_m: Array, z_m: Array, coils: Coils, short_on: Array) -> Array:
-    """|B_bias + B_short|^2 (T^2) at coil-frame points of shape (N, M); the short coil only in
-    the columns where ``short_on`` (shape (M,)) is true."""
-    bx, by, bz = coil_field_t(x_m, y_m, z_m, coils.bias)
-    if np.any(short_on):
-        sx, sy, sz = coil_field_t(x_m[:, short_on], y_m[:, short_on], z_m[:, short_on], coils.short)
-        bx[:, short_on] += sx
-        by[:, short_on] += sy
-        bz[:, short_on] += sz
-    return bx * bx + by * by + bz * bz
 
 
 def zeeman_phase_rad(
@@ -86,22 +92,33 @@ def zeeman_phase_rad(
     Atoms in the source-mass frame, whose origin is at ``source_frame_origin_z_m`` in the coil
     frame (normally coils.source_frame_origin_z_m). Gauss-Legendre with ``n_nodes`` nodes on each
     of [0, T], [T, t_on], [t_on, t_off], [t_off, 2T] (the field jumps at the window edges and the
-    arms kink at T).
+    arms kink at T); one compiled pass per atom (``_b2_sums``), no (atoms x nodes) temporaries.
     """
     T = timing.T_s
     t_on, t_off = pulse_window_s(T, coils)
     quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
-    x, y, z = center_path(atoms, quad.t_s, timing.g_m_s2)
-    z = z + source_frame_origin_z_m
-    dz_a, dz_b = arm_offsets(quad.t_s, timing)
     short_on = (quad.t_s > t_on) & (quad.t_s < t_off)
-    b2_mean = 0.5 * (
-        field_squared_t2(x, y, z + dz_a, coils, short_on)
-        + field_squared_t2(x, y, z + dz_b, coils, short_on)
+    signed_w_s = np.where(quad.t_s < T, 1.0, -1.0) * quad.w_s
+    out = np.empty(len(atoms))
+    _b2_sums(
+        atoms.x_m,
+        atoms.y_m,
+        atoms.z_m + source_frame_origin_z_m,
+        atoms.vx_m_s,
+        atoms.vy_m_s,
+        atoms.vz_m_s,
+        quad.t_s,
+        signed_w_s,
+        short_on,
+        T,
+        timing.g_m_s2,
+        timing.v_rec_m_s,
+        coil_params(coils.bias),
+        coil_params(coils.short),
+        out,
     )
-    sign = np.where(quad.t_s < T, 1.0, -1.0)
     alpha_hz_t2 = constants.zeeman_alpha_hz_g2 / GAUSS_T**2
-    return -2.0 * math.pi * alpha_hz_t2 * (b2_mean @ (sign * quad.w_s))
+    return -2.0 * math.pi * alpha_hz_t2 * out
 
 
 def gradiometer_magnetic_phase_rad(

@@ -88,30 +88,39 @@ cel = vectorize(["float64(float64, float64, float64, float64)"], nopython=True, 
 cel.__doc__ = _cel.__doc__
 
 
-@njit(cache=True)
+@njit(cache=True, nogil=True)
+def field_at(x, y, z, a, b, b0, zc):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """(bx, by, bz) in tesla at one point, for radius ``a``, half-length ``b``, B0 = ``b0`` (see
+    ``coefficient_t``) and centre ``zc``: the module's equations, compiled (callable from other
+    compiled loops)."""
+    rho = np.hypot(x, y)
+    zr = z - zc
+    gamma = (a - rho) / (a + rho)
+    b_rho = 0.0
+    b_z = 0.0
+    for sign in (1.0, -1.0):
+        z_pm = zr + sign * b
+        d_plus = np.sqrt(z_pm * z_pm + (rho + a) ** 2)
+        kc = np.sqrt(z_pm * z_pm + (a - rho) ** 2) / d_plus
+        b_rho += sign * (a / d_plus) * _cel(kc, 1.0, 1.0, -1.0)
+        b_z += sign * (z_pm / d_plus) * _cel(kc, gamma * gamma, 1.0, gamma)
+    b_rho *= b0
+    b_z *= b0 * a / (a + rho)
+    if rho > 0.0:
+        return b_rho * (x / rho), b_rho * (y / rho), b_z
+    return 0.0, 0.0, b_z
+
+
+@njit(cache=True, nogil=True)
 def _field_kernel(x, y, z, a, b, b0, zc, bx, by, bz):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    """solenoid_field_t point by point (the same operations in the same order, no temporaries)."""
+    """field_at over arrays of points, into bx, by, bz."""
     for i in range(x.size):
-        rho = np.hypot(x[i], y[i])
-        zr = z[i] - zc
-        gamma = (a - rho) / (a + rho)
-        b_rho = 0.0
-        b_z = 0.0
-        for sign in (1.0, -1.0):
-            z_pm = zr + sign * b
-            d_plus = np.sqrt(z_pm * z_pm + (rho + a) ** 2)
-            kc = np.sqrt(z_pm * z_pm + (a - rho) ** 2) / d_plus
-            b_rho += sign * (a / d_plus) * _cel(kc, 1.0, 1.0, -1.0)
-            b_z += sign * (z_pm / d_plus) * _cel(kc, gamma * gamma, 1.0, gamma)
-        b_rho *= b0
-        b_z *= b0 * a / (a + rho)
-        if rho > 0.0:
-            bx[i] = b_rho * (x[i] / rho)
-            by[i] = b_rho * (y[i] / rho)
-        else:
-            bx[i] = 0.0
-            by[i] = 0.0
-        bz[i] = b_z
+        bx[i], by[i], bz[i] = field_at(x[i], y[i], z[i], a, b, b0, zc)
+
+
+def coefficient_t(turns_per_m: float, current_a: float) -> float:
+    """B0 = mu0 n I / pi (T), the prefactor of Derby & Olbert's Eqs. 3-4."""
+    return MU0_H_M * turns_per_m * current_a / np.pi
 
 
 def solenoid_field_t(
@@ -131,7 +140,7 @@ def solenoid_field_t(
     x, y, z = np.broadcast_arrays(*(np.asarray(v, dtype=float) for v in (x_m, y_m, z_m)))
     flat = [np.ascontiguousarray(v).ravel() for v in (x, y, z)]
     bx, by, bz = (np.empty(flat[0].size) for _ in range(3))
-    b0 = MU0_H_M * turns_per_m * current_a / np.pi
+    b0 = coefficient_t(turns_per_m, current_a)
     _field_kernel(*flat, radius_m, 0.5 * length_m, b0, center_z_m, bx, by, bz)
     return bx.reshape(x.shape), by.reshape(x.shape), bz.reshape(x.shape)
 

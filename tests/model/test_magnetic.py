@@ -23,9 +23,10 @@ from analysis.model.magnetic import (
     gradiometer_magnetic_phase_rad,
     nominal_atoms,
     nominal_magnetic_phase_rad,
+    pulse_window_s,
     zeeman_phase_rad,
 )
-from analysis.model.solenoid import MU0_H_M, solenoid_axis_field_t
+from analysis.model.solenoid import MU0_H_M, solenoid_axis_field_t, solenoid_field_t
 from analysis.model.trajectories import Atoms, Quadrature, Timing, arm_offsets, center_path
 from gctl.config import load_apparatus
 from gctl.config.schema import ApparatusConfig, Coils, Solenoid
@@ -106,6 +107,39 @@ def test_window_is_clipped_at_the_last_pulse() -> None:
     after = _uniform_coils(0.0099, 0.019, T, 4e-3)
     phi = _phi(_random_atoms(5, -0.5), after)
     assert np.max(np.abs(phi)) < 1e-12
+
+
+def _phi_by_arrays(atoms: Atoms, coils: Coils, n_nodes: int = 24) -> np.ndarray:
+    """phi_B composed from array operations: the paths on every node (center_path,
+    arm_offsets), both solenoids' fields there (solenoid_field_t, the short coil only inside
+    its window), -2 pi alpha sum_j w_j sign_j (B_a^2 + B_b^2) / 2."""
+    T = TIMING.T_s
+    t_on, t_off = pulse_window_s(T, coils)
+    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
+    x, y, z = center_path(atoms, quad.t_s, TIMING.g_m_s2)
+    z = z + coils.source_frame_origin_z_m
+    on = ((quad.t_s > t_on) & (quad.t_s < t_off)).astype(float)
+    b2 = np.zeros_like(x)
+    for dz in arm_offsets(quad.t_s, TIMING):
+        fields = [
+            solenoid_field_t(
+                x, y, z + dz, c.length_m, c.radius_m, c.turns_per_m, c.current_a, c.center_z_m
+            )
+            for c in (coils.bias, coils.short)
+        ]
+        b2 += 0.5 * sum((b + on * s) ** 2 for b, s in zip(*fields, strict=True))
+    return -TWO_PI_ALPHA_SI * (b2 @ (np.where(quad.t_s < T, 1.0, -1.0) * quad.w_s))
+
+
+@pytest.mark.parametrize("cfg", [CFG1, CFG2], ids=["config1", "config2"])
+def test_compiled_phase_equals_the_array_composition(cfg: ApparatusConfig) -> None:
+    """The compiled per-atom pass gives the same phases as array operations over (atoms x
+    nodes) with the tested field (summation order only: ~1e-16 relative per term, so 1e-12 of
+    the largest phase bounds it)."""
+    atoms = _random_atoms(200, cfg.interferometer.z0_m + cfg.interferometer.d_m)
+    got = _phi(atoms, cfg.coils)
+    ref = _phi_by_arrays(atoms, cfg.coils)
+    np.testing.assert_allclose(got, ref, rtol=0.0, atol=1e-12 * np.abs(ref).max())
 
 
 def test_quadrature_converges() -> None:
