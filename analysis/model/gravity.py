@@ -17,7 +17,11 @@ from analysis.model.cylinder import axis_J, cylinder_J
 from analysis.model.geometry import Cylinders
 
 Array = NDArray[np.float64]
-_CHUNK = 2_000_000  # (points x elements x azimuth nodes) per block: bounds memory
+# (points x elements x azimuth nodes) per block: 512 kB arrays. Blocks of 2e6 made the Table 1
+# optimizer 1.4-1.6x slower (its temporaries streamed through memory), blocks of 16384 1.2x
+# (numpy's per-call cost); measured on design_gradiometer, both presets. Results do not depend
+# on it (each point's sums lie within one block).
+_CHUNK = 65_536
 
 
 class Field(Protocol):

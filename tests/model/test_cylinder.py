@@ -125,3 +125,26 @@ def test_acceleration_is_minus_gradient() -> None:
         minus = [c - (h if i == comp else 0.0) for i, c in enumerate(p)]
         fd = -(field.potential(*plus) - field.potential(*minus)) / (2 * h)
         np.testing.assert_allclose(a, fd, rtol=1e-6, atol=1e-6 * np.abs(az).max())
+
+
+def test_blocking_does_not_change_the_field(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Points are computed in blocks (gravity._CHUNK): one point per block or all in one give
+    the same potential, acceleration and axis derivatives, bit for bit."""
+    import analysis.model.gravity as gravity
+
+    rng = np.random.default_rng(3)
+    cyl = Cylinders(*(np.array(v) for v in ([0.1, -0.1], [0.0, 0.05], [0.0, 0.3], [R, R],
+                                             [2 * H, H], [18300.0, 11000.0])))  # fmt: skip
+    field = ExactField(cyl, 6.6743e-11)
+    pts = (rng.normal(0, 0.02, 50), rng.normal(0, 0.02, 50), rng.uniform(0.5, 0.9, 50))
+
+    def everything() -> list[np.ndarray]:
+        derivs = field.axis_derivatives(pts[2], (0, 1, 2, 5))
+        return [field.potential(*pts), *field.acceleration(*pts), *derivs.values()]
+
+    monkeypatch.setattr(gravity, "_CHUNK", 10**9)
+    whole = everything()
+    assert all(np.isfinite(a).all() for a in whole)
+    monkeypatch.setattr(gravity, "_CHUNK", 1)
+    for a, b in zip(everything(), whole, strict=True):
+        assert a.tobytes() == b.tobytes()
