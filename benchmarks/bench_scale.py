@@ -8,11 +8,16 @@ moment the workers are up and have imported the job modules (start-up printed ap
 executor --rounds times, interleaved, best and median runs reported; scaling efficiency =
 T(1 worker) / (2 T(2 workers)) within each round, median over rounds, target >= 80 %; the
 results must be identical bit for bit.
-Beside it: the machine's own ceiling (a pure-CPU loop, 1 vs 2 processes) and the share of CPU
-time the hypervisor stole while the tables ran. Sweep: `gctl model sweep` over five cloud
-fields, 5 values each (3125 points, 1000 atoms per cloud, 2 workers, 125 fragments), SIGKILLed
-once --kill-at fragments are written, then run again: it resumes from the fragments written and
-completes.
+Beside it: the machine's own ceiling (a pure-CPU loop, 1 vs 2 processes), the share of CPU
+time the hypervisor stole while the tables ran, and the efficiency split in three factors,
+T1 / (2 T2) = work x busy x T1 / CPU1: work = CPU1 / CPU2 (CPU seconds of this process and its
+workers: how much more CPU time the same jobs take when both vCPUs run, the executor's own
+included), busy = CPU2 / (2 T2) (how full the executor keeps both vCPUs; time the hypervisor
+steals counts as idle; also printed without it) and T1 / CPU1 (the 1-worker run's own waits and
+steal).
+Sweep: `gctl model sweep` over five cloud fields, 5 values each (3125 points, 1000 atoms per
+cloud, 2 workers, 125 fragments), SIGKILLed once --kill-at fragments are written, then run
+again: it resumes from the fragments written and completes.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ import time
 from functools import partial
 from pathlib import Path
 
+import psutil  # installed with distributed (its nannies use it)
 import pyarrow.parquet as pq
 
 from analysis.model.montecarlo import model_for
@@ -59,6 +65,17 @@ def cpu_steal_ticks() -> tuple[int, int]:
     """(steal, total) jiffies of all CPUs from /proc/stat: time the hypervisor gave others."""
     fields = [int(v) for v in Path("/proc/stat").read_text().split("\n")[0].split()[1:]]
     return fields[7], sum(fields)
+
+
+def tree_cpu_s() -> float:
+    """User + system CPU seconds of this process and its live descendants (the workers)."""
+    me = psutil.Process()
+    total = 0.0
+    for proc in [me, *me.children(recursive=True)]:
+        with contextlib.suppress(psutil.NoSuchProcess):
+            t = proc.cpu_times()
+            total += t.user + t.system
+    return total
 
 
 def _spin(n: int) -> float:
@@ -111,6 +128,7 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     startup: dict[str, list[float]] = {label: [] for label in RUNS}
     tables = {}
     stolen: dict[str, list[tuple[int, int]]] = {label: [] for label in RUNS}
+    cpu: dict[str, list[float]] = {label: [] for label in RUNS}
     for _ in range(rounds):
         for label, (kind, workers) in RUNS.items():
             t0 = time.perf_counter()
@@ -120,10 +138,11 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
             ):
                 ex.wait_ready()
                 t1 = time.perf_counter()
-                s0 = cpu_steal_ticks()
+                s0, c0 = cpu_steal_ticks(), tree_cpu_s()
                 tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
-                s1 = cpu_steal_ticks()
+                s1, c1 = cpu_steal_ticks(), tree_cpu_s()
             seconds[label].append(time.perf_counter() - t1)
+            cpu[label].append(c1 - c0)
             startup[label].append(t1 - t0)
             stolen[label].append((s1[0] - s0[0], s1[1] - s0[1]))
     best = {label: min(v) for label, v in seconds.items()}
@@ -143,6 +162,17 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     print("  " + "  ".join(f"{statistics.median(v):8.1f}s median" for v in seconds.values()))
     for k, v in seconds.items():
         print(f"  {k}, each round: " + ", ".join(f"{t:.2f}" for t in v) + " s")
+    cpu_one = cpu["1 local worker"]
+    waits = statistics.median(t / c for t, c in zip(ones, cpu_one, strict=True))
+    for k in list(RUNS)[1:]:
+        work = statistics.median(a / b for a, b in zip(cpu_one, cpu[k], strict=True))
+        busy = statistics.median(c / (2 * t) for c, t in zip(cpu[k], seconds[k], strict=True))
+        runs = zip(seconds[k], stolen[k], strict=True)
+        given = [2 * t * (1 - a / max(b, 1)) for t, (a, b) in runs]  # CPU s the host gave
+        fill = statistics.median(c / g for c, g in zip(cpu[k], given, strict=True))
+        cpu_s = f"{statistics.median(cpu[k]):.1f} s against {statistics.median(cpu_one):.1f} s"
+        print(f"  {k}: work {work:.0%} x busy {busy:.0%} x T1/CPU1 {waits:.2f} (medians; CPU "
+              f"{cpu_s}; busy of the CPU time not stolen {fill:.0%})")  # fmt: skip
     starts = "  ".join(f"{min(v):9.1f}s start" for v in startup.values())
     print(f"  {starts}  (not in the above)")
     same = all(t == tables["1 local worker"] for t in tables.values())
