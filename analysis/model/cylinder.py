@@ -28,6 +28,8 @@ from functools import lru_cache
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.model.trajectories import gauss_legendre
+
 Array = NDArray[np.float64]
 _TINY = 1e-300
 
@@ -35,7 +37,7 @@ _TINY = 1e-300
 @lru_cache(maxsize=32)
 def _gauss_half(n: int) -> tuple[Array, Array]:
     """Gauss-Legendre nodes and weights on [0, pi/2]."""
-    x, w = np.polynomial.legendre.leggauss(n)
+    x, w = gauss_legendre(n)
     return 0.25 * np.pi * (x + 1.0), 0.25 * np.pi * w
 
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import itertools
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import NDArray
@@ -66,6 +67,16 @@ class Timing:
         return cls(cfg.interferometer.T_s, cfg.environment.g_m_s2, v_rec)
 
 
+@lru_cache(maxsize=16)
+def gauss_legendre(n: int) -> tuple[Array, Array]:
+    """Gauss-Legendre nodes and weights on [-1, 1] (read-only, computed once per n: every
+    Zeeman phase builds its quadrature, and the eigenvalue solve was 4 % of the tables)."""
+    x, w = np.polynomial.legendre.leggauss(n)
+    x.setflags(write=False)
+    w.setflags(write=False)
+    return x, w
+
+
 @dataclass(frozen=True)
 class Quadrature:
     """Gauss-Legendre nodes and weights on [t0, t1] split at the given break points."""
@@ -75,7 +86,7 @@ class Quadrature:
 
     @classmethod
     def on_intervals(cls, edges_s: list[float], n_per_interval: int) -> Quadrature:
-        x, w = np.polynomial.legendre.leggauss(n_per_interval)
+        x, w = gauss_legendre(n_per_interval)
         ts, ws = [], []
         for lo, hi in itertools.pairwise(edges_s):
             if hi <= lo:

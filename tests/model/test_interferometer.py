@@ -12,7 +12,7 @@ from analysis.model.interferometer import (
     earth_gradient_phase_rad,
     potential_phase_rad,
 )
-from analysis.model.trajectories import Atoms, Quadrature, Timing
+from analysis.model.trajectories import Atoms, Quadrature, Timing, gauss_legendre
 
 M_OVER_HBAR = 1.443160648e-25 / 1.054571817e-34
 K_EFF = 4 * np.pi / 420.2989e-9
@@ -98,3 +98,13 @@ def test_compensation_cancels_a_linear_gradient_gradiometer() -> None:
     assert abs(phi + star) < 1e-12 * abs(phi)
     # and Phi = k Gamma T^2 (d + Delta v T)
     assert phi == pytest.approx(K_EFF * gamma * T**2 * (0.23 + 0.0002 * T), rel=1e-12)
+
+
+def test_gauss_legendre_nodes_are_shared_and_read_only() -> None:
+    """One computation per n (numpy's leggauss values), which no caller can alter."""
+    x, w = gauss_legendre(12)
+    ref_x, ref_w = np.polynomial.legendre.leggauss(12)
+    assert x.tobytes() == ref_x.tobytes() and w.tobytes() == ref_w.tobytes()
+    assert gauss_legendre(12)[0] is x
+    with pytest.raises(ValueError, match="read-only"):
+        x[0] = 0.0
