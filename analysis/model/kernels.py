@@ -14,7 +14,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from analysis.model.fieldmap import FieldMap
-from analysis.model.trajectories import Atoms, Quadrature, Timing
+from analysis.model.trajectories import Atoms, Quadrature, Timing, arm_positions
 
 Array = NDArray[np.float64]
 
@@ -44,13 +44,8 @@ def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_te
     for i in range(z0.shape[0]):
         acc = 0.0
         for j in range(t.shape[0]):
-            tj = t[j]
-            x = x0[i] + vx[i] * tj
-            y = y0[i] + vy[i] * tj
-            zc = z0[i] + vz[i] * tj - 0.5 * g * tj * tj
+            x, y, za, zb = arm_positions(x0[i], y0[i], z0[i], vx[i], vy[i], vz[i], t[j], T, g, vr)
             r2 = x * x + y * y
-            za = zc + vr * min(tj, T)
-            zb = zc + vr * max(tj - T, 0.0)
             ua = _potential(za, r2, z_min, seg_m, coef, n_terms, a_n)
             ub = _potential(zb, r2, z_min, seg_m, coef, n_terms, a_n)
             acc += w[j] * (ua - ub)

@@ -33,7 +33,7 @@ import numpy as np
 from numba import njit
 
 from analysis.model.solenoid import coefficient_t, field_at
-from analysis.model.trajectories import Array, Atoms, Quadrature, Timing
+from analysis.model.trajectories import Array, Atoms, Quadrature, Timing, arm_positions
 from gctl.config.schema import ApparatusConfig, Coils, Constants, Solenoid
 
 GAUSS_T = 1e-4  # 1 G in tesla
@@ -53,12 +53,9 @@ def _b2_sums(x0, y0, z0, vx, vy, vz, t, w, short_on, T, g, vr, bias, short, out)
     for i in range(z0.shape[0]):
         acc = 0.0
         for j in range(t.shape[0]):
-            tj = t[j]
-            x = x0[i] + vx[i] * tj
-            y = y0[i] + vy[i] * tj
-            zc = z0[i] + vz[i] * tj - 0.5 * g * tj * tj
+            x, y, z_a, z_b = arm_positions(x0[i], y0[i], z0[i], vx[i], vy[i], vz[i], t[j], T, g, vr)
             b2 = 0.0
-            for z in (zc + vr * min(tj, T), zc + vr * max(tj - T, 0.0)):
+            for z in (z_a, z_b):
                 bx, by, bz = field_at(x, y, z, bias[0], bias[1], bias[2], bias[3])
                 if short_on[j]:
                     sx, sy, sz = field_at(x, y, z, short[0], short[1], short[2], short[3])

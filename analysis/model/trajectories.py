@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 from numpy.typing import NDArray
 
 from gctl.config.schema import ApparatusConfig
@@ -115,6 +116,14 @@ def arm_offsets(t_s: Array, timing: Timing) -> tuple[Array, Array]:
     """Vertical recoil offsets of arms a and b from the unkicked path, shape (len(t),)."""
     T, vr = timing.T_s, timing.v_rec_m_s
     return vr * np.minimum(t_s, T), vr * np.maximum(t_s - T, 0.0)
+
+
+@njit(cache=True, nogil=True)
+def arm_positions(x0, y0, z0, vx, vy, vz, t, T, g, vr):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    """(x, y, z_a, z_b) of one atom at time ``t`` (the module's equations; compiled, for the
+    per-atom loops of the phase kernels)."""
+    z = z0 + vz * t - 0.5 * g * t * t
+    return x0 + vx * t, y0 + vy * t, z + vr * min(t, T), z + vr * max(t - T, 0.0)
 
 
 def mean_height_at(atoms: Atoms, t_s: float, timing: Timing) -> Array:
