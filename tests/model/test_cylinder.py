@@ -58,9 +58,11 @@ def test_far_field_is_point_mass_plus_quadrupole() -> None:
         q2 = H**2 / 3 - R**2 / 4
         u_quad = u_point * (1 + q2 * 0.5 * (3 * cos_t**2 - 1) / d**2)
         assert abs(u / u_point - 1) < 2.5e-3 / d**2  # quadrupole size (R/d)^2 / 4
-        # next term (hexadecapole) ~ 1e-5 / d^4; plus the kernel's round-off floor at
-        # d >> h, ~ eps (d / h)^2 ~ 1e-11 at 100 m (differences of F over the height).
-        assert abs(u / u_quad - 1) < 1e-5 / d**4 + 1e-11
+        # next term (hexadecapole) ~ 1e-5 / d^4; plus the kernel's round-off floor at d >> H:
+        # F ~ d^2 cancels to J_0 over the height 2H, ~ eps (d / 2H)^2 (1.6e-11 at 10 m,
+        # 1.6e-9 at 100 m; measured 4e-12 to 2e-11 at 100 m over polar angles 0.3-1.2)
+        floor = np.finfo(float).eps * (d / (2 * H)) ** 2
+        assert abs(u / u_quad - 1) < 1e-5 / d**4 + floor
 
 
 def test_sixteen_stacked_disks_equal_one_cylinder() -> None:
