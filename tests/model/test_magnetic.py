@@ -109,16 +109,24 @@ def test_window_is_clipped_at_the_last_pulse() -> None:
     assert np.max(np.abs(phi)) < 1e-12
 
 
+def _window_nodes(coils: Coils, n_nodes: int) -> tuple[Quadrature, np.ndarray, np.ndarray]:
+    """The nodes of phi_B (split at T and the window edges), the short coil's window mask on
+    them and the weights signed + on [0, T], - on [T, 2T]."""
+    T = TIMING.T_s
+    t_on, t_off = pulse_window_s(T, coils)
+    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
+    on = (quad.t_s > t_on) & (quad.t_s < t_off)
+    return quad, on, np.where(quad.t_s < T, 1.0, -1.0) * quad.w_s
+
+
 def _phi_by_arrays(atoms: Atoms, coils: Coils, n_nodes: int = 24) -> np.ndarray:
     """phi_B composed from array operations: the paths on every node (center_path,
     arm_offsets), both solenoids' fields there (solenoid_field_t, the short coil only inside
     its window), -2 pi alpha sum_j w_j sign_j (B_a^2 + B_b^2) / 2."""
-    T = TIMING.T_s
-    t_on, t_off = pulse_window_s(T, coils)
-    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
+    quad, on, signed_w = _window_nodes(coils, n_nodes)
     x, y, z = center_path(atoms, quad.t_s, TIMING.g_m_s2)
     z = z + coils.source_frame_origin_z_m
-    on = ((quad.t_s > t_on) & (quad.t_s < t_off)).astype(float)
+    on = on.astype(float)
     b2 = np.zeros_like(x)
     for dz in arm_offsets(quad.t_s, TIMING):
         fields = [
@@ -128,7 +136,7 @@ def _phi_by_arrays(atoms: Atoms, coils: Coils, n_nodes: int = 24) -> np.ndarray:
             for c in (coils.bias, coils.short)
         ]
         b2 += 0.5 * sum((b + on * s) ** 2 for b, s in zip(*fields, strict=True))
-    return -TWO_PI_ALPHA_SI * (b2 @ (np.where(quad.t_s < T, 1.0, -1.0) * quad.w_s))
+    return -TWO_PI_ALPHA_SI * (b2 @ signed_w)
 
 
 @pytest.mark.parametrize("cfg", [CFG1, CFG2], ids=["config1", "config2"])
@@ -218,11 +226,8 @@ def _axis_derivative_rad_m(cfg: ApparatusConfig, upper: bool) -> float:
     up, dw = nominal_atoms(cfg)
     atoms = up if upper else dw
     c = cfg.coils
-    T = TIMING.T_s
-    t_on, t_off = T + c.pulse_start_after_pi_s, T + c.pulse_start_after_pi_s + c.pulse_duration_s
-    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], 24)
+    quad, on, signed_w = _window_nodes(c, 24)
     z = center_path(atoms, quad.t_s, TIMING.g_m_s2)[2][0] + c.source_frame_origin_z_m
-    on = (quad.t_s > t_on) & (quad.t_s < t_off)
 
     def b_and_slope(zz: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         b, slope = np.zeros_like(zz), np.zeros_like(zz)
@@ -239,8 +244,7 @@ def _axis_derivative_rad_m(cfg: ApparatusConfig, upper: bool) -> float:
     for dz in arm_offsets(quad.t_s, TIMING):
         b, slope = b_and_slope(z + dz)
         total += b * slope
-    sign = np.where(quad.t_s < T, 1.0, -1.0)
-    return float(-TWO_PI_ALPHA_SI * np.sum(total * sign * quad.w_s))
+    return float(-TWO_PI_ALPHA_SI * np.sum(total * signed_w))
 
 
 def test_finite_difference_sensitivities_match_the_analytic_derivative() -> None:
