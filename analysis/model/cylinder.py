@@ -123,14 +123,16 @@ def cylinder_J(
     and height ``dz_m`` above the center of cylinders of ``radius_m``, ``half_height_m``.
 
     All inputs broadcast together; the result has their broadcast shape. Units: J_k in
-    m^(2-k) (so that U = -G rho J_0 in J/kg).
+    m^(2-k) (so that U = -G rho J_0 in J/kg). The azimuth layout depends on r and R alone and
+    is laid out on their own broadcast shape: points that share them (a column of heights on
+    the tube axis, ExactField.axis_derivatives) share it.
     """
-    r, dz, R, H = np.broadcast_arrays(
-        *(np.asarray(a, dtype=float) for a in (r_m, dz_m, radius_m, half_height_m))
-    )
+    r, dz, R, H = (np.asarray(a, dtype=float) for a in (r_m, dz_m, radius_m, half_height_m))
+    shape = np.broadcast_shapes(r.shape, dz.shape, R.shape, H.shape)
+    r, R = np.broadcast_arrays(r, R)
     s_lo, s_hi, w, ds_lo, ds_hi, inside = _azimuth_layout(r, R, n_azimuth)
-    c1 = (-H - dz)[..., None]
-    c2 = (H - dz)[..., None]
+    c1 = np.broadcast_to(-H - dz, shape)[..., None]
+    c2 = np.broadcast_to(H - dz, shape)[..., None]
     out: dict[int | str, Array] = {}
     for k in orders:
         hi = _bracket(lambda c, k=k: dF_dc(s_hi, c, k), c1, c2)

@@ -37,8 +37,9 @@ def _radial(x: Array, y: Array, cyl: Cylinders) -> tuple[Array, Array, Array]:
     return dx, dy, np.hypot(dx, dy)
 
 
-def _chunks(n_points: int, n_elements: int, n_nodes: int) -> list[slice]:
-    step = max(1, _CHUNK // max(1, n_elements * n_nodes))
+def _chunks(n_points: int, per_point: int) -> list[slice]:
+    """Blocks of points with about _CHUNK array elements each (``per_point`` per point)."""
+    step = max(1, _CHUNK // max(1, per_point))
     return [slice(i, min(i + step, n_points)) for i in range(0, n_points, step)]
 
 
@@ -56,7 +57,7 @@ class ExactField:
         x, y, z = (np.asarray(a, float).ravel() for a in np.broadcast_arrays(x_m, y_m, z_m))
         out = np.empty(z.shape)
         c = self.cylinders
-        for sl in _chunks(z.size, len(c), self.n_azimuth):
+        for sl in _chunks(z.size, len(c) * self.n_azimuth):
             _, _, r = _radial(x[sl], y[sl], c)
             dz = z[sl, None] - c.z_m[None, :]
             J = cylinder_J(r, dz, c.radius_m, 0.5 * c.height_m, (0,), self.n_azimuth)[0]
@@ -69,7 +70,7 @@ class ExactField:
         x, y, z = (np.asarray(a, float).ravel() for a in np.broadcast_arrays(x_m, y_m, z_m))
         ax, ay, az = np.empty(z.shape), np.empty(z.shape), np.empty(z.shape)
         c = self.cylinders
-        for sl in _chunks(z.size, len(c), self.n_azimuth):
+        for sl in _chunks(z.size, len(c) * self.n_azimuth):
             dx, dy, r = _radial(x[sl], y[sl], c)
             dz = z[sl, None] - c.z_m[None, :]
             J = cylinder_J(r, dz, c.radius_m, 0.5 * c.height_m, (1,), self.n_azimuth, True)
@@ -86,7 +87,8 @@ class ExactField:
 
         Cylinders with the same distance from the axis, radius, height and density give
         the same on-axis contribution (e.g. the six stacks of a hexagonal ring): each distinct
-        one is computed once.
+        one is computed once. A cylinder on the tube axis has every azimuth alike, so its J_k
+        is the closed form ``axis_J`` (what cylinder_J's trapezoid sums to, up to round-off).
         """
         c = self.cylinders
         r0 = np.hypot(c.x_m, c.y_m)
@@ -96,10 +98,19 @@ class ExactField:
         r0u, zu, Ru, hu, rhou = uniq.T
         z = np.asarray(z_m, float).ravel()
         out = {k: np.zeros(z.shape) for k in orders}
-        for sl in _chunks(z.size, len(uniq), self.n_azimuth):
+        on = r0u == 0.0
+        for sl in _chunks(z.size, int(np.count_nonzero(~on)) * self.n_azimuth + int(on.sum())):
             dz = z[sl, None] - zu[None, :]
-            r = np.broadcast_to(r0u, dz.shape)
-            J = cylinder_J(r, dz, Ru, 0.5 * hu, orders, self.n_azimuth)
+            J = {k: np.empty(dz.shape) for k in orders}
+            if on.any():
+                for k in orders:
+                    J[k][:, on] = axis_J(dz[:, on], Ru[on], 0.5 * hu[on], k)
+            if not on.all():
+                off = cylinder_J(
+                    r0u[~on], dz[:, ~on], Ru[~on], 0.5 * hu[~on], orders, self.n_azimuth
+                )
+                for k in orders:
+                    J[k][:, ~on] = off[k]
             for k in orders:
                 out[k][sl] = -self.G_m3_kg_s2 * (-1.0) ** k * (J[k] * rhou * weight).sum(axis=1)
         return {k: v.reshape(np.shape(z_m)) for k, v in out.items()}

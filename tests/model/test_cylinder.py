@@ -46,6 +46,30 @@ def test_axis_closed_form_equals_off_axis_form_at_r0() -> None:
         np.testing.assert_allclose(off[k], axis_J(dz, R, H, k), rtol=1e-13, atol=0)
 
 
+def test_axis_derivatives_sum_every_element() -> None:
+    """ExactField.axis_derivatives (distinct elements once, closed form for those on the axis)
+    equals the plain sum of cylinder_J over every element (azimuth quadrature for all): a ring
+    of six equal stacks, one on the axis, one off-axis with the axis inside it. Bound: the
+    64-node trapezoid of equal terms against the closed form, a few 64 eps."""
+    ang = np.pi / 3 * np.arange(6)
+    x = np.r_[0.2 * np.cos(ang), 0.0, 0.03]
+    y = np.r_[0.2 * np.sin(ang), 0.0, -0.02]
+    n = len(x)
+    z_c, radius = np.r_[[0.4] * 6, 0.45, 0.5], np.r_[[R] * 6, 0.05, 0.08]
+    height, rho = np.r_[[2 * H] * 6, 0.03, 0.02], np.r_[[18300.0] * 6, 11000.0, -2700.0]
+    cyl = Cylinders(x, y, z_c, radius, height, rho)
+    G = 6.6743e-11
+    z = np.linspace(-0.3, 0.2, 23)
+    orders = (0, 1, 2, 3, 6)
+    got = ExactField(cyl, G).axis_derivatives(z, orders)
+    r0 = np.hypot(x, y)
+    dz = z[:, None] - cyl.z_m[None, :]
+    J = cylinder_J(np.broadcast_to(r0, (z.size, n)), dz, radius, 0.5 * height, orders, 64)
+    for k in orders:
+        want = -G * (-1.0) ** k * (J[k] * cyl.density_kg_m3).sum(axis=1)
+        np.testing.assert_allclose(got[k], want, rtol=1e-13, atol=1e-13 * np.abs(want).max())
+
+
 def test_far_field_is_point_mass_plus_quadrupole() -> None:
     mass = 18300.0 * np.pi * R**2 * 2 * H
     cyl = Cylinders(*(np.array([v]) for v in (0.0, 0.0, 0.0, R, 2 * H, 18300.0)))
@@ -135,8 +159,19 @@ def test_blocking_does_not_change_the_field(monkeypatch: pytest.MonkeyPatch) -> 
     import analysis.model.gravity as gravity
 
     rng = np.random.default_rng(3)
-    cyl = Cylinders(*(np.array(v) for v in ([0.1, -0.1], [0.0, 0.05], [0.0, 0.3], [R, R],
-                                             [2 * H, H], [18300.0, 11000.0])))  # fmt: skip
+    cyl = Cylinders(
+        *(
+            np.array(v)
+            for v in (
+                [0.1, -0.1, 0.0],
+                [0.0, 0.05, 0.0],
+                [0.0, 0.3, 0.2],
+                [R, R, R],
+                [2 * H, H, H],
+                [18300.0, 11000.0, 900.0],
+            )
+        )
+    )
     field = ExactField(cyl, 6.6743e-11)
     pts = (rng.normal(0, 0.02, 50), rng.normal(0, 0.02, 50), rng.uniform(0.5, 0.9, 50))
 
