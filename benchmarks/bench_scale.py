@@ -4,7 +4,8 @@ and a 5^5 factorial sweep that is killed and resumed.
 Run: .venv/bin/python benchmarks/bench_scale.py [--preset config2] [--atoms 1000] [--seeds 4]
      [--rounds 5] [--sweep-atoms 1000] [--kill-at 60] [--no-sweep]
 Tables: the whole command (optimizers and Monte Carlo) for one configuration, timed from the
-moment the workers are up and have imported the job modules (start-up printed apart); each
+moment the workers are up and have imported the job modules to the moment the tables are in
+hand (start-up and shutdown printed apart); each
 executor --rounds times, interleaved, best and median runs reported; scaling efficiency =
 T(1 worker) / (2 T(2 workers)) within each round, median over rounds, target >= 80 %; the
 results must be identical bit for bit.
@@ -119,6 +120,12 @@ def workload_ceiling(cfg: ApparatusConfig, settings: MonteCarloSettings) -> floa
     return one / max(two)
 
 
+def efficiency(one_worker_s: list[float], two_workers_s: list[float]) -> float:
+    """Median over rounds of T1 / (2 T2), each round's own T1 and T2 (minutes apart at most:
+    the host's speed drifts between rounds, much less within one)."""
+    return statistics.median(a / (2 * b) for a, b in zip(one_worker_s, two_workers_s, strict=True))
+
+
 def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     """Each executor ``rounds`` times, interleaved (1, 2, Dask, 1, 2, Dask, ...), as the
     hypervisor's steal comes and goes."""
@@ -126,6 +133,7 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     import_modules(PRELOAD)  # as the workers do at start: imports are start-up, here as there
     seconds: dict[str, list[float]] = {label: [] for label in RUNS}
     startup: dict[str, list[float]] = {label: [] for label in RUNS}
+    shutdown: dict[str, list[float]] = {label: [] for label in RUNS}
     tables = {}
     stolen: dict[str, list[tuple[int, int]]] = {label: [] for label in RUNS}
     cpu: dict[str, list[float]] = {label: [] for label in RUNS}
@@ -141,9 +149,11 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
                 s0, c0 = cpu_steal_ticks(), tree_cpu_s()
                 tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
                 s1, c1 = cpu_steal_ticks(), tree_cpu_s()
-            seconds[label].append(time.perf_counter() - t1)
+                t2 = time.perf_counter()
+            seconds[label].append(t2 - t1)
             cpu[label].append(c1 - c0)
             startup[label].append(t1 - t0)
+            shutdown[label].append(time.perf_counter() - t2)
             stolen[label].append((s1[0] - s0[0], s1[1] - s0[1]))
     best = {label: min(v) for label, v in seconds.items()}
     table = 6 if preset == "config2" else 5
@@ -151,13 +161,8 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
           f"{settings.n_seeds} seeds), {rounds} rounds: best, efficiency, median")  # fmt: skip
     print("  " + "  ".join(f"{label:>16s}" for label in best))
     print("  " + "  ".join(f"{s:15.1f}s" for s in best.values()))
-    # Efficiency per round (T1 and T2 of the same round, minutes apart at most), then the
-    # median over rounds: the host's speed drifts between rounds, much less within one.
     ones = seconds["1 local worker"]
-    eff = {
-        k: statistics.median(a / (2 * b) for a, b in zip(ones, v, strict=True))
-        for k, v in seconds.items()
-    }
+    eff = {k: efficiency(ones, v) for k, v in seconds.items()}
     print("  " + "  ".join(f"{eff[k] if '2' in k else 1.0:15.0%} " for k in best))
     print("  " + "  ".join(f"{statistics.median(v):8.1f}s median" for v in seconds.values()))
     for k, v in seconds.items():
@@ -174,7 +179,14 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
         print(f"  {k}: work {work:.0%} x busy {busy:.0%} x T1/CPU1 {waits:.2f} (medians; CPU "
               f"{cpu_s}; busy of the CPU time not stolen {fill:.0%})")  # fmt: skip
     starts = "  ".join(f"{min(v):9.1f}s start" for v in startup.values())
-    print(f"  {starts}  (not in the above)")
+    stops = "  ".join(f"{min(v):10.2f}s stop" for v in shutdown.values())
+    print(f"  {starts}  (best; not in the above)\n  {stops}  (shutting the workers down)")
+    whole = {k: [a + b + c for a, b, c in zip(startup[k], v, shutdown[k], strict=True)]
+             for k, v in seconds.items()}  # fmt: skip
+    end_to_end = ", ".join(
+        f"{k} {efficiency(whole['1 local worker'], v):.0%}" for k, v in list(whole.items())[1:]
+    )
+    print(f"  end to end (start-up and shutdown included, one command alone): {end_to_end}")
     same = all(t == tables["1 local worker"] for t in tables.values())
     print(f"  scaling efficiency at 2 workers (target >= 80 %); results identical: {same}")
     print(f"  hardware ceiling (a pure-CPU loop in 2 processes at once): {hardware_ceiling():.0%}")

@@ -82,9 +82,9 @@ def _cel(kc: float, p: float, c: float, s: float) -> float:  # pragma: no cover 
     return 0.5 * np.pi * (ss + cc * em) / (em * (em + pp))
 
 
-cel = vectorize(["float64(float64, float64, float64, float64)"], nopython=True, cache=True)(
-    _cel.py_func
-)
+# Compiled on its first call, not at import: the Monte Carlo's workers never call it (the
+# eager float64 signature cost a quarter of a second per process).
+cel = vectorize(nopython=True, cache=True)(_cel.py_func)
 cel.__doc__ = _cel.__doc__
 
 

@@ -1,4 +1,4 @@
-"""Write table rows as CSV and Markdown, and the sensitivities as a PNG bar chart (Agg)."""
+"""Write table rows as CSV and Markdown, and the sensitivities as a PNG bar chart."""
 
 from __future__ import annotations
 
@@ -7,10 +7,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 Row = dict[str, Any]
@@ -55,7 +51,10 @@ def plot_sensitivities(
 ) -> Path:
     """Horizontal bars of max-minus-min (1e-6 G), ours vs the paper's, log scale; error bars:
     the resolution (spread over seeds). Phi_r at the first offset, Phi_B beside it."""
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.8))
+    from matplotlib.figure import Figure  # here: the Monte Carlo's workers never plot
+
+    fig = Figure(figsize=(11, 4.8), layout="tight")
+    axes = fig.subplots(1, 2)
     first = next((k for k in (phi_r_rows[0] if phi_r_rows else {}) if k.startswith("max_min")), "")
     offset = first.removeprefix("max_min_ppm_").replace("pct", " %")
     panels = (
@@ -79,8 +78,6 @@ def plot_sensitivities(
         ax.legend(loc="lower right")
         ax.grid(True, axis="x", which="both", alpha=0.3)
     fig.suptitle(title)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
-    plt.close(fig)
     return path
