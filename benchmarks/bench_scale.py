@@ -8,7 +8,8 @@ moment the workers are up and have imported the job modules to the moment the ta
 hand (start-up and shutdown printed apart); each
 executor --rounds times, interleaved, best and median runs reported; scaling efficiency =
 T(1 worker) / (2 T(2 workers)) within each round, median over rounds, target >= 80 %; the
-results must be identical bit for bit.
+results must be identical bit for bit. Then the command as a user runs it, in a fresh
+process each time (imports, start-up and shutdown included), up to 3 rounds.
 Beside it: the machine's own ceiling (a pure-CPU loop, 1 vs 2 processes), the share of CPU
 time the hypervisor stole while the tables ran, and the efficiency split in three factors,
 T1 / (2 T2) = work x busy x T1 / CPU1: work = CPU1 / CPU2 (CPU seconds of this process and its
@@ -181,12 +182,6 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     starts = "  ".join(f"{min(v):9.1f}s start" for v in startup.values())
     stops = "  ".join(f"{min(v):10.2f}s stop" for v in shutdown.values())
     print(f"  {starts}  (best; not in the above)\n  {stops}  (shutting the workers down)")
-    whole = {k: [a + b + c for a, b, c in zip(startup[k], v, shutdown[k], strict=True)]
-             for k, v in seconds.items()}  # fmt: skip
-    end_to_end = ", ".join(
-        f"{k} {efficiency(whole['1 local worker'], v):.0%}" for k, v in list(whole.items())[1:]
-    )
-    print(f"  end to end (start-up and shutdown included, one command alone): {end_to_end}")
     same = all(t == tables["1 local worker"] for t in tables.values())
     print(f"  scaling efficiency at 2 workers (target >= 80 %); results identical: {same}")
     print(f"  hardware ceiling (a pure-CPU loop in 2 processes at once): {hardware_ceiling():.0%}")
@@ -198,6 +193,28 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     print("  CPU time stolen by the hypervisor while each ran: "
           + ", ".join(f"{k} {v:.0%}" for k, v in share.items())
           + f"; load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
+
+
+CLI_RUNS = {label: ["--executor", kind, "--workers", str(n)] for label, (kind, n) in RUNS.items()}
+
+
+def time_cli(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
+    """The command as a user runs it, `gctl model tables`, in a fresh process each time:
+    imports, worker start-up and shutdown included (interleaved rounds, as above)."""
+    argv = [GCTL, "model", "tables", "--preset", preset, "--atoms", str(settings.n_atoms)]
+    argv += ["--seeds", str(settings.n_seeds), "--json"]
+    seconds: dict[str, list[float]] = {label: [] for label in CLI_RUNS}
+    for _ in range(rounds):
+        for label, options in CLI_RUNS.items():
+            t0 = time.perf_counter()
+            subprocess.run([*argv, *options], capture_output=True, check=True)
+            seconds[label].append(time.perf_counter() - t0)
+    ones = seconds["1 local worker"]
+    print(f"`gctl model tables --preset {preset}` end to end (a fresh process, start-up and "
+          f"shutdown included), {rounds} rounds, median s and efficiency:")  # fmt: skip
+    print("  " + ", ".join(
+        f"{k} {statistics.median(v):.1f} s ({efficiency(ones, v):.0%})" for k, v in seconds.items()
+    ))  # fmt: skip
 
 
 def sweep(atoms: int, kill_at: int) -> None:
@@ -239,6 +256,7 @@ def main() -> None:
     args = parser.parse_args()
     settings = MonteCarloSettings(n_atoms=args.atoms, n_seeds=args.seeds)
     time_tables(args.preset, settings, args.rounds)
+    time_cli(args.preset, settings, min(args.rounds, 3))
     if not args.no_sweep:
         sweep(args.sweep_atoms, args.kill_at)
 

@@ -143,12 +143,13 @@ def run_tables(
 
 
 def cmd_tables(args: argparse.Namespace) -> int:
-    from analysis.model.paper_study import write_tables
-
     cfg = apparatus_from_args(args)
     settings = _settings(args)
+    # The workers start before this process imports the model (run_tables): both import at once.
     with executor_from_args(args, PRELOAD) as executor:
         result = run_tables(cfg, settings, args.z0, cfg.name, executor)
+    from analysis.model.paper_study import write_tables
+
     paths = write_tables(result, args.out) if args.out is not None else []
     if args.json:
         print_json({**result.as_dict(), "files": [str(p) for p in paths]})
@@ -175,7 +176,6 @@ def cmd_tables(args: argparse.Namespace) -> int:
 
 
 def cmd_paper_report(args: argparse.Namespace) -> int:
-    from analysis.model.paper_comparison import write_report
     from gctl.config import load_apparatus
 
     settings = _settings(args)
@@ -188,6 +188,8 @@ def cmd_paper_report(args: argparse.Namespace) -> int:
             results[(preset, "stationary")] = run_tables(
                 cfg, settings, "stationary", f"{preset} (stationary z0)", ex, first.optimization
             )
+    from analysis.model.paper_comparison import write_report
+
     for p in write_report(results, settings, args.out):
         print(p)
     return 0
