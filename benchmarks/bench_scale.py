@@ -193,6 +193,19 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     print("  CPU time stolen by the hypervisor while each ran: "
           + ", ".join(f"{k} {v:.0%}" for k, v in share.items())
           + f"; load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
+    # Wall time the host gave: T (1 - stolen share of the busy vCPUs' time) in each run, for
+    # both T1 and T2 (an idle vCPU is not stolen from: one of two is busy in the 1-worker run).
+    n_cpu = os.cpu_count() or 2
+    given = {
+        k: [
+            t * (1 - a * n_cpu / max(b * min(RUNS[k][1], n_cpu), 1))
+            for t, (a, b) in zip(seconds[k], stolen[k], strict=True)
+        ]
+        for k in RUNS
+    }
+    print("  efficiency with the stolen share taken out of each run's wall time: " + ", ".join(
+        f"{k} {efficiency(given['1 local worker'], v):.0%}" for k, v in list(given.items())[1:]
+    ))  # fmt: skip
 
 
 CLI_RUNS = {label: ["--executor", kind, "--workers", str(n)] for label, (kind, n) in RUNS.items()}
@@ -212,9 +225,11 @@ def time_cli(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     ones = seconds["1 local worker"]
     print(f"`gctl model tables --preset {preset}` end to end (a fresh process, start-up and "
           f"shutdown included), {rounds} rounds, median s and efficiency:")  # fmt: skip
-    print("  " + ", ".join(
-        f"{k} {statistics.median(v):.1f} s ({efficiency(ones, v):.0%})" for k, v in seconds.items()
-    ))  # fmt: skip
+    figures = [
+        f"{k} {statistics.median(v):.1f} s" + ("" if v is ones else f" ({efficiency(ones, v):.0%})")
+        for k, v in seconds.items()
+    ]
+    print("  " + ", ".join(figures))
 
 
 def sweep(atoms: int, kill_at: int) -> None:
