@@ -7,9 +7,13 @@ streams travel inside the job (a ``numpy.random.SeedSequence`` spawned per task)
 identical for every executor and number of workers.
 
 - ``InlineExecutor``: in this process, one job after the other (``--workers 1``).
-- ``PoolExecutor``: ``concurrent.futures.ProcessPoolExecutor`` with spawned workers that ignore
+- ``PoolExecutor``: ``concurrent.futures.ProcessPoolExecutor`` with workers that ignore
   Ctrl-C (the parent cancels the queued jobs and waits for the running ones) and exit when the
-  parent dies.
+  parent dies. They are forked from multiprocessing's fork server, a fresh interpreter (not a
+  copy of the parent) that imports ``preload`` once, when the first pool starts: a worker
+  starts in 0.01-0.1 s instead of importing numpy, scipy and numba itself (1.3 s each), and
+  exits without the interpreter's teardown. Workers see the environment the server started
+  with.
 - ``DaskExecutor``: a ``distributed.Client`` on a scheduler address, or on a ``LocalCluster``
   of single-threaded worker processes on loopback that it starts and shuts down; the workers
   import ``preload`` when the client connects (``Client.run``), not in their first job.
@@ -147,20 +151,24 @@ def _pid_after(sleep_s: float) -> int:
 
 
 class PoolExecutor(Executor):
-    """A pool of ``workers`` spawned processes (each keeps its own model cache), started at
-    once so that they import ``preload`` while the parent prepares the jobs."""
+    """A pool of ``workers`` processes forked from the fork server (each keeps its own model
+    cache), started at once, so that the server imports ``preload`` (the first time) while
+    the parent prepares the jobs; a server started by an earlier pool already has its own
+    preload, and each worker imports the rest."""
 
     def __init__(self, workers: int, preload: Sequence[str] = ()) -> None:
         if workers < 1:
             raise ValueError(f"workers must be >= 1 (got {workers})")
         self.workers = workers
+        ctx = get_context("forkserver")
+        ctx.set_forkserver_preload(list(preload))
         self._pool = ProcessPoolExecutor(
             workers,
-            mp_context=get_context("spawn"),
+            mp_context=ctx,
             initializer=_worker_init,
             initargs=(tuple(preload),),
         )
-        for _ in range(workers):  # each submit to a busy pool spawns a worker
+        for _ in range(workers):  # each submit to a busy pool starts a worker
             self._pool.submit(int)
 
     def _completed_tasks(self, tasks: Sequence[Job[list[R]]]) -> Iterator[tuple[int, list[R]]]:
