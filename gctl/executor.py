@@ -13,7 +13,7 @@ identical for every executor and number of workers.
   copy of the parent) that imports ``preload`` once, when the first pool starts: a worker
   starts in 0.01-0.1 s instead of importing numpy, scipy and numba itself (1.3 s each), and
   exits without the interpreter's teardown. Workers see the environment the server started
-  with.
+  with. (Where there is no fork server, on Windows, workers are spawned.)
 - ``DaskExecutor``: a ``distributed.Client`` on a scheduler address, or on a ``LocalCluster``
   of single-threaded worker processes on loopback that it starts and shuts down; the workers
   import ``preload`` when the client connects (``Client.run``), not in their first job.
@@ -34,7 +34,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
-from multiprocessing import get_context, parent_process
+from multiprocessing import get_all_start_methods, get_context, parent_process
 from types import TracebackType
 from typing import Any, Literal, TypeVar
 
@@ -160,8 +160,11 @@ class PoolExecutor(Executor):
         if workers < 1:
             raise ValueError(f"workers must be >= 1 (got {workers})")
         self.workers = workers
-        ctx = get_context("forkserver")
-        ctx.set_forkserver_preload(list(preload))
+        if "forkserver" in get_all_start_methods():
+            ctx = get_context("forkserver")
+            ctx.set_forkserver_preload(list(preload))
+        else:  # Windows: each worker a fresh interpreter that imports preload itself
+            ctx = get_context("spawn")
         self._pool = ProcessPoolExecutor(
             workers,
             mp_context=ctx,

@@ -101,6 +101,23 @@ def test_workers_ready_and_preloaded() -> None:
             assert all(loaded for _, loaded in seen)
 
 
+@pytest.mark.parametrize("fork_server", [True, False])
+def test_pool_with_and_without_a_fork_server(
+    monkeypatch: pytest.MonkeyPatch, fork_server: bool
+) -> None:
+    """Workers are forked from the fork server where there is one and spawned where there is
+    none (Windows); either way they run the jobs and import their preload."""
+    import gctl.executor
+
+    if not fork_server:
+        monkeypatch.setattr(gctl.executor, "get_all_start_methods", lambda: ["spawn"])
+    with PoolExecutor(2, preload=("wave",)) as ex:
+        method = ex._pool._mp_context.get_start_method()
+        assert method == ("forkserver" if fork_server else "spawn")
+        assert ex.map([partial(_square, i) for i in range(5)]) == [0, 1, 4, 9, 16]
+        assert all(loaded for _, loaded in ex.map([partial(_module_loaded, "wave")] * 4))
+
+
 def _figures_bytes(s: Sensitivities) -> bytes:
     """Every array of every Figures of both studies."""
     figs = [f for r in s.phi_r.rows + s.phi_b.rows for f in (r.phi_r, r.phi_b) if f is not None]
