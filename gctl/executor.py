@@ -12,8 +12,9 @@ identical for every executor and number of workers.
   parent dies. They are forked from multiprocessing's fork server, a fresh interpreter (not a
   copy of the parent) that imports ``preload`` once, when the first pool starts: a worker
   starts in 0.01-0.1 s instead of importing numpy, scipy and numba itself (1.3 s each), and
-  exits without the interpreter's teardown. Workers see the environment the server started
-  with. (Where there is no fork server, on Windows, workers are spawned.)
+  exits without the interpreter's teardown. Each worker takes the parent's environment as the
+  pool starts (what a module read when the server imported it is the server's). Where there is
+  no fork server (Windows), workers are spawned.
 - ``DaskExecutor``: a ``distributed.Client`` on a scheduler address, or on a ``LocalCluster``
   of single-threaded worker processes on loopback that it starts and shuts down; the workers
   import ``preload`` when the client connects (``Client.run``), not in their first job.
@@ -135,9 +136,11 @@ def import_modules(modules: Sequence[str]) -> None:
         importlib.import_module(module)
 
 
-def _worker_init(preload: Sequence[str]) -> None:
-    """Import ``preload``; Ctrl-C is the parent's to handle; a worker whose parent died (even
-    by SIGKILL) exits."""
+def _worker_init(preload: Sequence[str], environ: dict[str, str]) -> None:
+    """Take the parent's environment ``environ`` and import ``preload``; Ctrl-C is the
+    parent's to handle; a worker whose parent died (even by SIGKILL) exits."""
+    os.environ.clear()
+    os.environ.update(environ)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = parent_process()
     if parent is not None:
@@ -169,7 +172,7 @@ class PoolExecutor(Executor):
             workers,
             mp_context=ctx,
             initializer=_worker_init,
-            initargs=(tuple(preload),),
+            initargs=(tuple(preload), dict(os.environ)),
         )
         for _ in range(workers):  # each submit to a busy pool starts a worker
             self._pool.submit(int)

@@ -69,16 +69,16 @@ def _module_loaded(name: str) -> tuple[int, bool]:
     return os.getpid(), name in sys.modules
 
 
-def _malloc_env() -> str | None:
+def _env(name: str) -> str | None:
     import os
 
-    return os.environ.get("MALLOC_TRIM_THRESHOLD_")
+    return os.environ.get(name)
 
 
 def test_dask_workers_keep_glibcs_dynamic_mmap_threshold(dask: Executor) -> None:
     """Dask's MALLOC_TRIM_THRESHOLD_ slows the Monte Carlo ~45 %: unset in the LocalCluster's
     workers, and the cluster config for lab workers says the same as WORKER_CONFIG."""
-    assert dask.map([_malloc_env] * 4) == [None] * 4
+    assert dask.map([partial(_env, "MALLOC_TRIM_THRESHOLD_")] * 4) == [None] * 4
     path = Path(__file__).parents[2] / "deploy" / "dask" / "gctl-workers.yaml"
 
     def flat(tree: dict[str, Any], prefix: str = "") -> dict[str, object]:
@@ -106,16 +106,21 @@ def test_pool_with_and_without_a_fork_server(
     monkeypatch: pytest.MonkeyPatch, fork_server: bool
 ) -> None:
     """Workers are forked from the fork server where there is one and spawned where there is
-    none (Windows); either way they run the jobs and import their preload."""
+    none (Windows); either way they run the jobs, import their preload and see the parent's
+    environment as the pool starts (the fork server, started by an earlier pool, has an older
+    one)."""
     import gctl.executor
 
     if not fork_server:
         monkeypatch.setattr(gctl.executor, "get_all_start_methods", lambda: ["spawn"])
+    monkeypatch.setenv("GCTL_TEST_POOL_ENV", f"set after the first pool {fork_server}")
     with PoolExecutor(2, preload=("wave",)) as ex:
         method = ex._pool._mp_context.get_start_method()
         assert method == ("forkserver" if fork_server else "spawn")
         assert ex.map([partial(_square, i) for i in range(5)]) == [0, 1, 4, 9, 16]
         assert all(loaded for _, loaded in ex.map([partial(_module_loaded, "wave")] * 4))
+        env = ex.map([partial(_env, "GCTL_TEST_POOL_ENV")] * 4)
+        assert env == [f"set after the first pool {fork_server}"] * 4
 
 
 def _figures_bytes(s: Sensitivities) -> bytes:
