@@ -121,6 +121,17 @@ def workload_ceiling(cfg: ApparatusConfig, settings: MonteCarloSettings) -> floa
     return one / max(two)
 
 
+def unstolen_s(label: str, seconds: list[float], ticks: list[tuple[int, int]]) -> list[float]:
+    """Each run's wall time the host gave: T (1 - stolen share of the busy vCPUs' time), from the
+    (steal, total) jiffies of all vCPUs; an idle vCPU is not stolen from, and the run ``label``
+    keeps min(workers, vCPUs) of them busy."""
+    n_cpu = os.cpu_count() or 2
+    busy = min(RUNS[label][1], n_cpu)
+    return [
+        t * (1 - a * n_cpu / max(b * busy, 1)) for t, (a, b) in zip(seconds, ticks, strict=True)
+    ]
+
+
 def efficiency(one_worker_s: list[float], two_workers_s: list[float]) -> float:
     """Median over rounds of T1 / (2 T2), each round's own T1 and T2 (minutes apart at most:
     the host's speed drifts between rounds, much less within one)."""
@@ -173,8 +184,7 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     for k in list(RUNS)[1:]:
         work = statistics.median(a / b for a, b in zip(cpu_one, cpu[k], strict=True))
         busy = statistics.median(c / (2 * t) for c, t in zip(cpu[k], seconds[k], strict=True))
-        runs = zip(seconds[k], stolen[k], strict=True)
-        given = [2 * t * (1 - a / max(b, 1)) for t, (a, b) in runs]  # CPU s the host gave
+        given = [2 * t for t in unstolen_s(k, seconds[k], stolen[k])]  # CPU s the host gave
         fill = statistics.median(c / g for c, g in zip(cpu[k], given, strict=True))
         cpu_s = f"{statistics.median(cpu[k]):.1f} s against {statistics.median(cpu_one):.1f} s"
         print(f"  {k}: work {work:.0%} x busy {busy:.0%} x T1/CPU1 {waits:.2f} (medians; CPU "
@@ -193,18 +203,10 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
     print("  CPU time stolen by the hypervisor while each ran: "
           + ", ".join(f"{k} {v:.0%}" for k, v in share.items())
           + f"; load average at the end: {os.getloadavg()[0]:.1f}")  # fmt: skip
-    # Wall time the host gave: T (1 - stolen share of the busy vCPUs' time) in each run, for
-    # both T1 and T2 (an idle vCPU is not stolen from: one of two is busy in the 1-worker run).
-    n_cpu = os.cpu_count() or 2
-    given = {
-        k: [
-            t * (1 - a * n_cpu / max(b * min(RUNS[k][1], n_cpu), 1))
-            for t, (a, b) in zip(seconds[k], stolen[k], strict=True)
-        ]
-        for k in RUNS
-    }
+    unstolen = {k: unstolen_s(k, seconds[k], stolen[k]) for k in RUNS}
+    ones_unstolen = unstolen["1 local worker"]
     print("  efficiency with the stolen share taken out of each run's wall time: " + ", ".join(
-        f"{k} {efficiency(given['1 local worker'], v):.0%}" for k, v in list(given.items())[1:]
+        f"{k} {efficiency(ones_unstolen, v):.0%}" for k, v in list(unstolen.items())[1:]
     ))  # fmt: skip
 
 

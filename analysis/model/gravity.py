@@ -99,7 +99,8 @@ class ExactField:
         z = np.asarray(z_m, float).ravel()
         out = {k: np.zeros(z.shape) for k in orders}
         on = r0u == 0.0
-        for sl in _chunks(z.size, int(np.count_nonzero(~on)) * self.n_azimuth + int(on.sum())):
+        n_off = int(np.count_nonzero(~on))
+        for sl in _chunks(z.size, n_off * self.n_azimuth + len(on) - n_off):
             dz = z[sl, None] - zu[None, :]
             J = {k: np.empty(dz.shape) for k in orders}
             if on.any():
