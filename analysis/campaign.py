@@ -31,10 +31,11 @@ from analysis.gvalue import (
 )
 from gctl.config.loader import ConfigError, validate
 from gctl.config.schema import ApparatusConfig, Coils
+from gctl.errors import UserError
 from gctl.logfile import CampaignLog, read_log
 
 
-class AnalysisError(ValueError):
+class AnalysisError(UserError, ValueError):
     """The log cannot give a result; the message says why."""
 
 

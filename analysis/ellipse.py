@@ -33,6 +33,8 @@ from typing import Literal
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gctl.errors import GctlError
+
 Array = NDArray[np.float64]
 Method = Literal["direct", "geometric", "bayesian"]
 METHODS: tuple[Method, ...] = ("direct", "geometric", "bayesian")
@@ -70,7 +72,7 @@ class EllipseFit:
     condition_number: float = float("nan")
 
 
-class DegenerateError(Exception):
+class DegenerateError(GctlError):
     """The data do not define an ellipse; the message says why (fit_ellipse returns it as
     success=False, message)."""
 

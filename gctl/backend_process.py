@@ -15,10 +15,12 @@ from collections.abc import Sequence
 from types import TracebackType
 from typing import IO
 
+from gctl.errors import UserError
+
 READY = "gctl-backend ready"
 
 
-class BackendError(RuntimeError):
+class BackendError(UserError, RuntimeError):
     """The backend did not start (its stderr, shown in the terminal, says why)."""
 
 

@@ -19,11 +19,13 @@ from typing import Any
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from gctl.errors import UserError
+
 MANIFEST = "_manifest.json"
 _PART = re.compile(r"^part-(\d{6})\.parquet$")
 
 
-class ManifestMismatchError(ValueError):
+class ManifestMismatchError(UserError, ValueError):
     """The directory holds fragments of a different computation."""
 
 

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from pydantic import Field, model_validator
 
+from gctl.errors import UserError
 from gctl.protocol.messages import (
     CoilSettings,
     Finite,
@@ -18,7 +19,7 @@ from gctl.protocol.messages import (
 )
 
 
-class LimitError(ValueError):
+class LimitError(UserError, ValueError):
     """A command outside a device limit; ``limit`` is the dotted limit name."""
 
     def __init__(self, limit: str, message: str) -> None:

@@ -27,6 +27,7 @@ from mcap.opcode import Opcode
 from numpy.typing import NDArray
 
 from gctl import records
+from gctl.errors import UserError
 from gctl.protocol.messages import SCHEMA_VERSION, ShotResult
 
 Columns = dict[str, NDArray[Any]]
@@ -91,7 +92,7 @@ class CampaignLog:
         return lines
 
 
-class LogError(ValueError):
+class LogError(UserError, ValueError):
     """A file that is not a readable gctl campaign log (the message says why)."""
 
 

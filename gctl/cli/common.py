@@ -10,10 +10,7 @@ from typing import Any
 
 from gctl.config.loader import ConfigError, load_apparatus
 from gctl.config.schema import ApparatusConfig
-
-
-class UserError(Exception):
-    """A problem the user can fix (bad input, bad file): one line, exit code 2, no traceback."""
+from gctl.errors import UserError
 
 
 def add_config_options(parser: argparse.ArgumentParser) -> None:

@@ -12,11 +12,12 @@ import tomli_w
 from pydantic import BaseModel, ValidationError
 
 from gctl.config.schema import ApparatusConfig
+from gctl.errors import UserError
 
 M = TypeVar("M", bound=BaseModel)
 
 
-class ConfigError(ValueError):
+class ConfigError(UserError, ValueError):
     """A configuration problem, with a message that names the field and the allowed range."""
 
 

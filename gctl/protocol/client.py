@@ -15,6 +15,7 @@ from typing import Generic
 import zenoh
 from pydantic import ValidationError
 
+from gctl.errors import RigError
 from gctl.protocol.keys import DEVICES, Device, cmd_key, limits_key
 from gctl.protocol.messages import Empty, ErrorReply, M, Message
 
@@ -26,15 +27,15 @@ DEFAULT_TIMEOUTS_S: Mapping[Device, float] = {
 }
 
 
-class NoReplyError(RuntimeError):
+class NoReplyError(RigError, RuntimeError):
     """Nobody answered in time (device not running, hung, or unreachable)."""
 
 
-class BadReplyError(RuntimeError):
+class BadReplyError(RigError, RuntimeError):
     """The device answered with a message that does not validate."""
 
 
-class RequestError(RuntimeError):
+class RequestError(RigError, RuntimeError):
     """The device refused the command; ``error`` is its ErrorReply."""
 
     def __init__(self, device: str, error: ErrorReply) -> None:

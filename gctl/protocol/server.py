@@ -18,6 +18,7 @@ import zenoh
 from pydantic import ValidationError
 
 from gctl.config.loader import format_validation_error
+from gctl.errors import GctlError
 from gctl.limits import LimitError
 from gctl.protocol.keys import Device, cmd_key, limits_key, state_key
 from gctl.protocol.messages import Empty, ErrorReply, M, Message
@@ -25,11 +26,11 @@ from gctl.protocol.messages import Empty, ErrorReply, M, Message
 log = logging.getLogger(__name__)
 
 
-class DeviceStateError(RuntimeError):
+class DeviceStateError(GctlError, RuntimeError):
     """A command that is valid and within limits but not possible in the device's state."""
 
 
-class DeviceFaultError(RuntimeError):
+class DeviceFaultError(GctlError, RuntimeError):
     """The device reported a fault (e.g. an instrument error queue entry)."""
 
 

@@ -17,16 +17,17 @@ from collections.abc import Callable
 
 import zenoh
 
+from gctl.errors import GctlError, RigError
 from gctl.protocol.client import NoReplyError, RigClient
 from gctl.records import EventKind
 from gctl.sequencer.states import RunStateMachine
 
 
-class FaultError(RuntimeError):
+class FaultError(RigError, RuntimeError):
     """The run cannot continue (device refused, device gone for too long, fit failed)."""
 
 
-class StoppedError(Exception):
+class StoppedError(GctlError):
     """The operator stopped the run while it was paused."""
 
 

@@ -29,6 +29,7 @@ from pydantic import ValidationError
 from analysis.gvalue import AnalysisSettings, GResult
 from gctl import records
 from gctl.config.schema import ApparatusConfig
+from gctl.errors import UserError
 from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
 from gctl.logfile import CampaignLog
 from gctl.protocol.apparatus import coil_settings
@@ -67,7 +68,7 @@ STATE_MODELS: dict[str, type[Message]] = {
 }
 
 
-class PlanError(ValueError):
+class PlanError(UserError, ValueError):
     """The plan breaks the rig's limits; nothing was commanded."""
 
 

@@ -15,10 +15,11 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from analysis.ellipse import fit_ellipse
+from gctl.errors import UserError
 from gctl.records import ScanFit
 
 
-class FitError(RuntimeError):
+class FitError(UserError, RuntimeError):
     """An ellipse or a scan could not be fitted (the message says where)."""
 
 

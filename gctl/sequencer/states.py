@@ -16,6 +16,8 @@ import threading
 from collections.abc import Callable, Mapping
 from typing import Literal, get_args
 
+from gctl.errors import GctlError
+
 RunState = Literal[
     "idle", "validating", "running", "paused", "stopping", "done", "aborted", "failed"
 ]
@@ -34,7 +36,7 @@ TRANSITIONS: Mapping[RunState, frozenset[RunState]] = {
 }
 
 
-class IllegalTransitionError(RuntimeError):
+class IllegalTransitionError(GctlError, RuntimeError):
     """A state change the transition table does not allow."""
 
 
