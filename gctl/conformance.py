@@ -3,15 +3,20 @@
 ``check_rig(session, rig)`` commands every device (it MOVES the source mass and changes the
 Raman and coil settings; run it on a rig that is safe to drive) and checks what comes back
 against docs/protocol.md. ``gctl backend check --connect ENDPOINT`` runs it. "must" checks are
-what the sequencer relies on; "should" checks are good practice (reported, not fatal).
+what the sequencer relies on; "should" checks are good practice (reported, not fatal). Every
+registered device must be served; each read-only sensor's reading must validate.
 
-``check_device(session, rig, device)`` is the stricter suite of one device as a driver-kit node
-serves it (``gctl driver check --device coils --connect ENDPOINT``): replies that validate,
-readback and state publication equal to the acknowledgement, every limit refused by name, bad
-messages and unknown schema versions refused, a liveliness token; for the shot device (the other
-devices must be running) the others' settings reported in the shot, the per-shot k_sign,
-pipelining and repeated ids. tests/drivers runs it on every simulated device and on the PyVISA
-coil driver, with the node's lifecycle (token gone at stop, fast failure, restart).
+``check_device(session, rig, spec)`` is the stricter suite of one registered device
+(gctl.protocol.devices) as a driver-kit node serves it (``gctl driver check --device coils
+--connect ENDPOINT``), generic over the spec: replies that validate, bad messages and unknown
+schema versions refused, a liveliness token; for a settings device readback and state
+publication equal to the acknowledgement and every limit refused by name (the request is built
+from the device's limits: each ``Range`` field set inside its range, each field with a list
+limit named after it in the plural, e.g. ``positions``, set to one of them); for a
+sensor a reading that validates; for the shot device (the other devices must be running) the
+settings it echoes (``DeviceSpec.echo``) equal to what the devices read back, the per-shot
+k_sign, pipelining and repeated ids. tests/drivers runs it on every simulated device and on the
+PyVISA coil driver, with the node's lifecycle (token gone at stop, fast failure, restart).
 """
 
 from __future__ import annotations
@@ -21,13 +26,15 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal, get_args, get_origin
 
 import zenoh
 
-from gctl.limits import CoilLimits, RamanLimits, Range, SourceMassLimits
-from gctl.protocol.client import Pending, RequestError, RigClient
-from gctl.protocol.keys import DEVICES, Device, cmd_key, node_wildcard, state_key, state_wildcard
+from gctl.limits import Range
+from gctl.protocol.client import Pending, RequestError, RigClient, request_key
+from gctl.protocol.devices import COILS, RAMAN, REGISTRY, SHOT, SOURCE_MASS, DeviceSpec
+from gctl.protocol.echo import echo_mismatches
+from gctl.protocol.keys import node_wildcard, state_key, state_wildcard
 from gctl.protocol.messages import (
     CoilSettings,
     Empty,
@@ -72,18 +79,20 @@ class _Base:
         assert names, f"no liveliness token under {node_wildcard(self.rig_name)}"
         return ", ".join(names)
 
+    def read(self, spec: DeviceSpec[Any, Any, Any]) -> str:
+        """A reading (or readback) that validates."""
+        return self.rig.read(spec).model_dump_json(exclude={"schema_version"})
+
     def _shot(self, k_sign: int | None = None) -> ShotResult:
         trigger = ShotTrigger(shot_id=self.next_id, k_sign=k_sign)  # type: ignore[arg-type]
         self.next_id += 1
-        result = self.rig.command("shot", trigger, ShotResult)
+        result = self.rig.command(SHOT, trigger)
         assert result.shot_id == trigger.shot_id, f"shot_id {result.shot_id} for {trigger.shot_id}"
         return result
 
     def pipelined(self) -> str:
         first = self.next_id
-        pending = [
-            self.rig.request("shot", ShotTrigger(shot_id=first + i), ShotResult) for i in range(32)
-        ]
+        pending = [self.rig.request(SHOT, ShotTrigger(shot_id=first + i)) for i in range(32)]
         self.next_id += 32
         ids = [p.result().shot_id for p in pending]
         assert ids == list(range(first, first + 32)), "replies out of order or missing"
@@ -91,7 +100,7 @@ class _Base:
 
     def repeated_id(self) -> str:
         try:
-            self.rig.command("shot", ShotTrigger(shot_id=self.next_id - 1), ShotResult)
+            self.rig.command(SHOT, ShotTrigger(shot_id=self.next_id - 1))
         except RequestError as exc:
             assert exc.error.code == "state", f"code {exc.error.code!r}, expected 'state'"
             return exc.error.message
@@ -121,16 +130,19 @@ class _Checker(_Base):
         self.check("per-shot k_sign honoured", "must", self.k_override)
         self.check("pipelined shots answered in order", "must", self.pipelined)
         self.check("repeated shot id refused", "should", self.repeated_id)
+        for spec in self.rig.devices:
+            if spec.kind == "sensor":
+                self.check(f"{spec.name} reading validates", "must", lambda s=spec: self.read(s))
         return self.results
 
     def served(self) -> str:
         self.rig.wait_ready(timeout_s=self.ready_timeout_s)
-        return ", ".join(cmd_key(self.rig_name, d) for d in DEVICES)
+        return ", ".join(request_key(self.rig_name, d) for d in self.rig.devices)
 
     def limits(self) -> str:
-        self.raman_limits = self.rig.limits("raman", RamanLimits)
-        self.mass_limits = self.rig.limits("source_mass", SourceMassLimits)
-        self.coil_limits = self.rig.limits("coils", CoilLimits)
+        self.raman_limits = self.rig.limits(RAMAN)
+        self.mass_limits = self.rig.limits(SOURCE_MASS)
+        self.coil_limits = self.rig.limits(COILS)
         return f"positions {self.mass_limits.positions}, T {self.raman_limits.T_s}"
 
     def _raman(self, detuning_hz: float) -> RamanSettings:
@@ -140,7 +152,7 @@ class _Checker(_Base):
     def raman(self) -> str:
         r = self.raman_limits.detuning_hz
         want = self._raman(0.5 * (r.min + r.max) + 0.1234)
-        self.raman_ack = self.rig.command("raman", want, RamanSettings)
+        self.raman_ack = self.rig.command(RAMAN, want)
         assert self.raman_ack.k_sign == want.k_sign and self.raman_ack.T_s == want.T_s
         assert abs(self.raman_ack.detuning_hz - want.detuning_hz) < 1.0, "detuning off by > 1 Hz"
         return f"applied {self.raman_ack.detuning_hz} Hz for {want.detuning_hz} Hz"
@@ -148,7 +160,7 @@ class _Checker(_Base):
     def raman_refusal(self) -> str:
         r = self.raman_limits.detuning_hz
         try:
-            self.rig.command("raman", self._raman(r.max + abs(r.max) + 1e6), RamanSettings)
+            self.rig.command(RAMAN, self._raman(r.max + abs(r.max) + 1e6))
         except RequestError as exc:
             assert exc.error.code == "limit", f"code {exc.error.code!r}, expected 'limit'"
             assert exc.error.limit == "raman.detuning_hz", f"limit named {exc.error.limit!r}"
@@ -157,7 +169,7 @@ class _Checker(_Base):
 
     def invalid(self) -> str:
         try:
-            self.rig.command("raman", SourceMassSettings(position="close"), RamanSettings)
+            self.rig.command(RAMAN, SourceMassSettings(position="close"))  # type: ignore[arg-type]
         except RequestError as exc:
             assert exc.error.code == "invalid", f"code {exc.error.code!r}, expected 'invalid'"
             return exc.error.message
@@ -166,7 +178,7 @@ class _Checker(_Base):
     def mass(self) -> str:
         for position in self.mass_limits.positions:
             want = SourceMassSettings(position=position)
-            assert self.rig.command("source_mass", want, SourceMassSettings) == want
+            assert self.rig.command(SOURCE_MASS, want) == want
         self.position = self.mass_limits.positions[-1]
         return f"moved to {', '.join(self.mass_limits.positions)}"
 
@@ -179,7 +191,7 @@ class _Checker(_Base):
             pulse_duration_s=c.pulse_duration_s.max,
             pulse_enabled=True,
         )
-        self.coil_ack = self.rig.command("coils", want, CoilSettings)
+        self.coil_ack = self.rig.command(COILS, want)
         assert (
             self.coil_ack.pulse_enabled and self.coil_ack.pulse_duration_s == want.pulse_duration_s
         )
@@ -194,7 +206,7 @@ class _Checker(_Base):
         got = threading.Event()
         sub = self.session.declare_subscriber(state_wildcard(self.rig_name), lambda _s: got.set())
         try:
-            self.rig.command("raman", raman, RamanSettings)
+            self.rig.command(RAMAN, raman)
             assert got.wait(2.0), "no publication on gctl/<rig>/*/state within 2 s"
         finally:
             sub.undeclare()
@@ -203,10 +215,13 @@ class _Checker(_Base):
     def shot(self) -> str:
         raman, coils, position = self._settings()
         r = self._shot()
-        assert r.mass_position == position, f"mass_position {r.mass_position!r}"
-        assert r.detuning_hz == raman.detuning_hz, f"detuning_hz {r.detuning_hz}"
-        assert r.k_sign == raman.k_sign and r.T_s == raman.T_s, "k_sign or T_s"
-        assert r.short_current_a == coils.short_current_a and r.pulse_enabled, "coil settings"
+        held = {
+            RAMAN.name: raman,
+            COILS.name: coils,
+            SOURCE_MASS.name: SourceMassSettings(position=position),
+        }
+        mismatches = echo_mismatches(r, held)
+        assert not mismatches, "; ".join(mismatches)
         return f"p_upper {r.p_upper:.4f}, p_lower {r.p_lower:.4f}"
 
     def k_override(self) -> str:
@@ -221,28 +236,22 @@ def check_rig(session: zenoh.Session, rig: str, ready_timeout_s: float = 10.0) -
     return _Checker(session, rig, ready_timeout_s).run()
 
 
-LIMITS_TYPES: dict[Device, type[Message]] = {
-    "raman": RamanLimits,
-    "source_mass": SourceMassLimits,
-    "coils": CoilLimits,
-}
-SETTINGS: dict[Device, type[Message]] = {
-    "raman": RamanSettings,
-    "source_mass": SourceMassSettings,
-    "coils": CoilSettings,
-}
-
-
-def _inside(r: Range, fraction: float = 0.3) -> float:
-    return r.min + fraction * (r.max - r.min)
+def _inside(r: Range, fraction: float) -> float:
+    """A value at ``fraction`` of ``r``, slightly off round numbers (tests quantization)."""
+    return r.min + (fraction + 1.234e-10) * (r.max - r.min)
 
 
 class _DeviceChecker(_Base):
     def __init__(
-        self, session: zenoh.Session, rig: str, device: Device, ready_timeout_s: float
+        self,
+        session: zenoh.Session,
+        rig: str,
+        spec: DeviceSpec[Any, Any, Any],
+        ready_timeout_s: float,
     ) -> None:
         super().__init__(session, rig, ready_timeout_s)
-        self.device = device
+        self.spec = spec
+        self.device = spec.name
         self.ack: Message | None = None
 
     def run(self) -> list[Check]:
@@ -251,7 +260,10 @@ class _DeviceChecker(_Base):
         self.check("liveliness token", "must", self.token)
         self.check("invalid message refused", "must", self.invalid)
         self.check("unknown schema_version refused", "must", self.schema_version)
-        if self.device == "shot":
+        if self.spec.kind == "sensor":
+            self.check("reading validates", "must", lambda: self.read(self.spec))
+            return self.results
+        if self.spec.kind == "trigger":
             self.check("shot reports the other devices' settings", "must", self.shot_settings)
             self.check("per-shot k_sign honoured", "must", self.k_override)
             self.check("pipelined shots answered in order", "must", self.pipelined)
@@ -267,65 +279,78 @@ class _DeviceChecker(_Base):
         return self.results
 
     def served(self) -> str:
-        self.rig.wait_ready([self.device], timeout_s=self.ready_timeout_s)
-        return cmd_key(self.rig_name, self.device)
+        self.rig.wait_ready([self.spec], timeout_s=self.ready_timeout_s)
+        return request_key(self.rig_name, self.spec)
 
-    def _raw(self, payload: str, reply_type: type[Message]) -> Message:
+    def _refused(self, payload: str, code: str) -> str:
         handler = self.session.get(
-            cmd_key(self.rig_name, self.device),
+            request_key(self.rig_name, self.spec),
             payload=payload,
             timeout=10.0,
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
-        return Pending(self.device, handler, reply_type).result()
-
-    def _refused(self, payload: str, code: str) -> str:
-        reply_type = ShotResult if self.device == "shot" else SETTINGS[self.device]
         try:
-            self._raw(payload, reply_type)
+            Pending(self.device, handler, self.spec.readback).result()
         except RequestError as exc:
             assert exc.error.code == code, f"code {exc.error.code!r}, expected {code!r}"
             return exc.error.message
         raise AssertionError(f"accepted {payload}")
 
     def invalid(self) -> str:
-        return self._refused(Empty().model_dump_json(), "invalid")
+        return self._refused(json.dumps({"schema_version": 1, "not_a_field": 0}), "invalid")
 
     def schema_version(self) -> str:
-        message = (
-            ShotTrigger(shot_id=self.next_id) if self.device == "shot" else self._request()
-        ).model_dump(mode="json")
-        return self._refused(json.dumps({**message, "schema_version": 2}), "invalid")
-
-    def limits(self) -> str:
-        self.lim = self.rig.limits(self.device, LIMITS_TYPES[self.device])
-        return self.lim.model_dump_json(exclude={"schema_version"})
-
-    def _request(self) -> Message:
-        if not hasattr(self, "lim"):
-            self.lim = self.rig.limits(self.device, LIMITS_TYPES[self.device])
-        lim = self.lim
-        if isinstance(lim, RamanLimits):
-            return RamanSettings(
-                detuning_hz=_inside(lim.detuning_hz) + 0.1234, k_sign=-1, T_s=_inside(lim.T_s)
-            )
-        if isinstance(lim, SourceMassLimits):
-            return SourceMassSettings(position=lim.positions[-1])
-        assert isinstance(lim, CoilLimits)
-        return CoilSettings(
-            bias_current_a=_inside(lim.bias_current_a, 0.6),
-            short_current_a=_inside(lim.short_current_a, 0.3),
-            pulse_start_after_pi_s=_inside(lim.pulse_start_after_pi_s),
-            pulse_duration_s=_inside(lim.pulse_duration_s),
-            pulse_enabled=True,
+        if self.spec.kind == "sensor":
+            message: Message = Empty()
+        elif self.spec.kind == "trigger":
+            message = ShotTrigger(shot_id=self.next_id)
+        else:
+            message = self._request()
+        return self._refused(
+            json.dumps({**message.model_dump(mode="json"), "schema_version": 2}), "invalid"
         )
 
+    def limits(self) -> str:
+        self.lim = self.rig.limits(self.spec)
+        return self.lim.model_dump_json(exclude={"schema_version"})
+
     def _ranges(self) -> dict[str, Range]:
-        return {k: v for k, v in self.lim if isinstance(v, Range)}
+        """The settings fields limited by a Range of the same name."""
+        fields = self.spec.settings.model_fields
+        return {k: v for k, v in self.lim if isinstance(v, Range) and k in fields}
+
+    def _choices(self) -> dict[str, list[Any]]:
+        """Settings fields whose allowed values are a list limit named in the plural."""
+        fields = self.spec.settings.model_fields
+        return {
+            k: getattr(self.lim, k + "s")
+            for k in fields
+            if isinstance(getattr(self.lim, k + "s", None), list)
+        }
+
+    def _request(self) -> Message:
+        """Settings to command, from the limits: a Range field inside its range, a field with a
+        list limit the last allowed value, a bool True, a Literal its last value."""
+        if not hasattr(self, "lim"):
+            self.lim = self.rig.limits(self.spec)
+        ranges, choices = self._ranges(), self._choices()
+        values: dict[str, Any] = {}
+        for i, (name, info) in enumerate(self.spec.settings.model_fields.items()):
+            if name in ranges:
+                values[name] = _inside(ranges[name], 0.3 + 0.3 * (i % 2))
+            elif name in choices:
+                values[name] = choices[name][-1]
+            elif info.annotation is bool:
+                values[name] = True
+            elif get_origin(info.annotation) is Literal:
+                values[name] = get_args(info.annotation)[-1]
+            elif info.is_required():
+                raise AssertionError(f"{self.device}.{name}: no limit to choose a value from")
+        return self.spec.settings.model_validate(values)
 
     def acknowledges(self) -> str:
         want = self._request()
-        ack = self.rig.command(self.device, want, SETTINGS[self.device])  # type: ignore[arg-type]
+        ack = self.rig.command(self.spec, want)
         ranges = self._ranges()
         for field, value in want:
             got = getattr(ack, field)
@@ -338,10 +363,7 @@ class _DeviceChecker(_Base):
         return ack.model_dump_json(exclude={"schema_version"})
 
     def readback(self) -> str:
-        handler = self.session.get(
-            state_key(self.rig_name, self.device), payload=Empty().model_dump_json(), timeout=5.0
-        )
-        got = Pending(self.device, handler, SETTINGS[self.device]).result()
+        got = self.rig.read(self.spec)
         assert got == self.ack, f"readback {got} != applied {self.ack}"
         return "equal"
 
@@ -356,26 +378,27 @@ class _DeviceChecker(_Base):
         sub = self.session.declare_subscriber(state_key(self.rig_name, self.device), on_sample)
         try:
             time.sleep(0.1)  # let the subscription reach the node
-            self.rig.command(self.device, self._request(), SETTINGS[self.device])  # type: ignore[arg-type]
+            self.rig.command(self.spec, self._request())
             assert arrived.wait(2.0), f"no publication on {state_key(self.rig_name, self.device)}"
         finally:
             sub.undeclare()
-        published = SETTINGS[self.device].model_validate_json(got[-1])
+        published = self.spec.readback.model_validate_json(got[-1])
         assert published == self.ack, f"published {published} != applied {self.ack}"
         return "equal to the acknowledgement"
 
     def refusals(self) -> str:
         base = self._request()
         cases: list[tuple[str, Message]] = []
-        if isinstance(self.lim, SourceMassLimits):
-            cases.append(("positions", SourceMassSettings(position="nowhere")))
+        for field, values in self._choices().items():
+            if "nowhere" not in values:
+                cases.append((field + "s", base.model_copy(update={field: "nowhere"})))
         for field, r in self._ranges().items():
             over = r.max + max(1.0, abs(r.max))
             cases.append((field, base.model_copy(update={field: over})))
         for field, message in cases:
             want = f"{self.device}.{field}"
             try:
-                self.rig.command(self.device, message, SETTINGS[self.device])  # type: ignore[arg-type]
+                self.rig.command(self.spec, message)
             except RequestError as exc:
                 assert exc.error.code == "limit", f"{want}: code {exc.error.code!r}"
                 assert exc.error.limit == want, f"limit named {exc.error.limit!r}, not {want!r}"
@@ -383,25 +406,12 @@ class _DeviceChecker(_Base):
             raise AssertionError(f"accepted {field} above its limit {want}")
         return ", ".join(f"{self.device}.{f}" for f, _ in cases)
 
-    def _readbacks(self) -> dict[Device, Message]:
-        out = {}
-        for device, settings_type in SETTINGS.items():
-            handler = self.session.get(
-                state_key(self.rig_name, device), payload=Empty().model_dump_json(), timeout=5.0
-            )
-            out[device] = Pending(device, handler, settings_type).result()
-        return out
-
     def shot_settings(self) -> str:
-        settings = self._readbacks()
+        held = {d.name: self.rig.read(d) for d in REGISTRY.of_kind("settings") if d.echo}
         r = self._shot()
-        for device, message in settings.items():
-            for field, value in message:
-                name = "mass_position" if field == "position" else field
-                if name != "schema_version":
-                    got = getattr(r, name)
-                    assert got == value, f"shot {name} {got!r}, {device} holds {value!r}"
-        self.raman_k = settings["raman"].k_sign  # type: ignore[attr-defined]
+        mismatches = echo_mismatches(r, held)
+        assert not mismatches, "; ".join(mismatches)
+        self.raman_k = held[RAMAN.name].k_sign  # type: ignore[attr-defined]
         return f"p_upper {r.p_upper:.4f}, p_lower {r.p_lower:.4f}"
 
     def k_override(self) -> str:
@@ -412,7 +422,10 @@ class _DeviceChecker(_Base):
 
 
 def check_device(
-    session: zenoh.Session, rig: str, device: Device, ready_timeout_s: float = 10.0
+    session: zenoh.Session,
+    rig: str,
+    spec: DeviceSpec[Any, Any, Any],
+    ready_timeout_s: float = 10.0,
 ) -> list[Check]:
     """Run the device suite in order (it commands the device; later checks need earlier ones)."""
-    return _DeviceChecker(session, rig, device, ready_timeout_s).run()
+    return _DeviceChecker(session, rig, spec, ready_timeout_s).run()

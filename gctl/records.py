@@ -2,18 +2,19 @@
 events and refused commands. Topic names are fixed here; gctl.logfile reads them back.
 
 Topics: /run/start, /run/state (run state transitions), /run/stop, /shots (ShotResult),
-/blocks, /scan, /events, /errors, and per device /<device>/cmd (the command sent),
-/<device>/ack (the settings applied, from the reply), /<device>/state (the device's own state
-publication).
+/blocks, /scan, /events, /errors, and per registered device (gctl.protocol.devices)
+/<device>/cmd (the command sent), /<device>/ack (the settings applied, from the reply),
+/<device>/state (the device's own state publication), /<device>/reading (a read-only sensor's
+reading, taken by the sequencer).
 """
 
 from __future__ import annotations
 
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from pydantic import Field
 
-from gctl.protocol.keys import Device
+from gctl.protocol.devices import REGISTRY
 from gctl.protocol.messages import ErrorReply, Finite, KSign, Message
 
 RUN_START = "/run/start"
@@ -26,7 +27,10 @@ ERRORS = "/errors"
 RUN_STATE = "/run/state"
 
 
-def device_topic(device: Device, kind: Literal["cmd", "ack", "state"]) -> str:
+DeviceTopic = Literal["cmd", "ack", "state", "reading"]
+
+
+def device_topic(device: str, kind: DeviceTopic) -> str:
     return f"/{device}/{kind}"
 
 
@@ -114,8 +118,8 @@ class CommandError(Message):
 
 
 def topic_model(topic: str) -> type[Message] | None:
-    """The message model of a log topic (None: not a gctl topic)."""
-    from gctl.protocol.messages import CoilSettings, RamanSettings, ShotResult, SourceMassSettings
+    """The message model of a log topic (None: not a gctl topic, or a device not registered)."""
+    from gctl.protocol.messages import ShotResult
 
     fixed: dict[str, type[Message]] = {
         RUN_START: RunStart,
@@ -127,12 +131,10 @@ def topic_model(topic: str) -> type[Message] | None:
         EVENTS: Event,
         ERRORS: CommandError,
     }
-    devices: dict[str, type[Message]] = {
-        "raman": RamanSettings,
-        "source_mass": SourceMassSettings,
-        "coils": CoilSettings,
-    }
     parts = topic.split("/")
-    if len(parts) == 3 and parts[2] in ("cmd", "ack", "state"):
-        return devices.get(parts[1])
+    if len(parts) == 3 and parts[2] in get_args(DeviceTopic):
+        spec = REGISTRY.find(parts[1])
+        if spec is None or spec.kind == "trigger":
+            return None
+        return spec.settings if parts[2] == "cmd" else spec.readback
     return fixed.get(topic)

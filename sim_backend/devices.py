@@ -12,6 +12,7 @@ from gctl.config.schema import ApparatusConfig
 from gctl.drivers.kit import SettingsDriver
 from gctl.limits import RamanLimits, Range
 from gctl.protocol.apparatus import coil_settings, raman_settings
+from gctl.protocol.devices import COILS, RAMAN, SOURCE_MASS
 from gctl.protocol.messages import CoilSettings, RamanSettings, SourceMassSettings
 from sim_backend.config import SimulatorConfig
 
@@ -25,8 +26,7 @@ def quantize(value: float, step: float) -> float:
 
 
 class SimRaman(SettingsDriver[RamanSettings]):
-    device = "raman"
-    settings_type = RamanSettings
+    spec = RAMAN
 
     def __init__(self, truth: ApparatusConfig, sim: SimulatorConfig) -> None:
         t_s = truth.interferometer.T_s
@@ -48,8 +48,7 @@ class SimRaman(SettingsDriver[RamanSettings]):
 class SimSourceMass(SettingsDriver[SourceMassSettings]):
     """Moves at once (the shot device's clock accounts for the move time)."""
 
-    device = "source_mass"
-    settings_type = SourceMassSettings
+    spec = SOURCE_MASS
 
     def __init__(self, truth: ApparatusConfig, sim: SimulatorConfig) -> None:
         self.limits = sim.limits.source_mass
@@ -65,8 +64,7 @@ class SimSourceMass(SettingsDriver[SourceMassSettings]):
 
 
 class SimCoils(SettingsDriver[CoilSettings]):
-    device = "coils"
-    settings_type = CoilSettings
+    spec = COILS
 
     def __init__(self, truth: ApparatusConfig, sim: SimulatorConfig) -> None:
         self.limits = sim.limits.coils

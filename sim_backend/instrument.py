@@ -17,10 +17,10 @@ import numpy as np
 import zenoh
 
 from gctl.config.schema import ApparatusConfig
-from gctl.drivers.kit import SETTINGS_TYPES, Driver, SettingsDriver, ShotDriver
+from gctl.drivers.kit import Driver, SettingsDriver, ShotDriver
 from gctl.drivers.mirror import StateMirror
 from gctl.protocol.apparatus import with_coil_settings
-from gctl.protocol.keys import DEVICES, Device
+from gctl.protocol.devices import BUILTIN, COILS, RAMAN, SOURCE_MASS
 from gctl.protocol.messages import (
     CoilSettings,
     Message,
@@ -35,6 +35,9 @@ from sim_backend.devices import SimCoils, SimRaman, SimSourceMass
 from sim_backend.phases import PerShotPhysics, PhaseTable, Physics, State
 from sim_backend.shots import ShotNoise
 
+DEVICES = tuple(spec.name for spec in BUILTIN)  # what the simulator serves
+FOLLOWED = (RAMAN, SOURCE_MASS, COILS)  # the settings a shot is taken with
+
 
 class SimShot(ShotDriver):
     """Shots from the model phases plus noise, with the settings the other devices hold."""
@@ -44,7 +47,7 @@ class SimShot(ShotDriver):
         truth: ApparatusConfig,
         sim: SimulatorConfig,
         seed: int,
-        local: dict[Device, SettingsDriver],
+        local: dict[str, SettingsDriver],
     ) -> None:
         self.truth = truth
         self.sim = sim
@@ -58,7 +61,7 @@ class SimShot(ShotDriver):
             else PerShotPhysics(physics, sim.table)
         )
         self._local = local
-        self._remote = [d for d in SETTINGS_TYPES if d not in local]
+        self._remote = [d for d in FOLLOWED if d.name not in local]
         self._mirror: StateMirror | None = None
         self._lock = threading.Lock()
         self._t0_s = sim.clock.start_unix_s if sim.clock.start_unix_s is not None else time.time()
@@ -68,14 +71,14 @@ class SimShot(ShotDriver):
 
     def start(self, session: zenoh.Session, rig: str) -> None:
         if self._remote:
-            types = {d: SETTINGS_TYPES[d] for d in self._remote}
+            types = {d.name: d.readback for d in self._remote}
             self._mirror = StateMirror(session, rig, types)
 
     def close(self) -> None:
         if self._mirror is not None:
             self._mirror.close()
 
-    def _settings(self, device: Device) -> Message:
+    def _settings(self, device: str) -> Message:
         driver = self._local.get(device)
         if driver is not None:
             return driver.read()
@@ -151,7 +154,7 @@ class Instrument:
         truth: ApparatusConfig,
         sim: SimulatorConfig,
         seed: int,
-        devices: Iterable[Device] = DEVICES,
+        devices: Iterable[str] = DEVICES,
     ) -> None:
         self.truth = truth
         self.sim = sim
@@ -160,7 +163,7 @@ class Instrument:
         self.mass = SimSourceMass(truth, sim)
         self.coils = SimCoils(truth, sim)
         settings: list[SettingsDriver] = [self.raman, self.mass, self.coils]
-        local = {d.device: d for d in settings if d.device in self.devices}
+        local = {d.spec.name: d for d in settings if d.spec.name in self.devices}
         self.shot = SimShot(truth, sim, seed, local) if "shot" in self.devices else None
         self.drivers: list[Driver] = [*local.values(), *([self.shot] if self.shot else [])]
 

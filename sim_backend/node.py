@@ -6,9 +6,8 @@ from collections.abc import Iterable
 
 from gctl.config.schema import ApparatusConfig
 from gctl.drivers.kit import DriverNode
-from gctl.protocol.keys import DEVICES, Device
 from sim_backend.config import SimulatorConfig
-from sim_backend.instrument import Instrument
+from sim_backend.instrument import DEVICES, Instrument
 
 
 def sim_node(
@@ -16,7 +15,7 @@ def sim_node(
     sim: SimulatorConfig,
     seed: int,
     rig: str,
-    devices: Iterable[Device] = DEVICES,
+    devices: Iterable[str] = DEVICES,
 ) -> DriverNode:
     """A node serving ``devices`` of a simulated rig, warmed up (phase tables built). Its name
     is ``sim_backend`` for the whole rig, e.g. ``sim-raman-shot`` for a part of it."""

@@ -15,7 +15,7 @@ from gctl.cli.common import (
     apparatus_from_args,
     print_json,
 )
-from gctl.protocol.keys import DEVICES, Device, check_name
+from gctl.protocol.keys import check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
 
 if TYPE_CHECKING:
@@ -109,18 +109,20 @@ def node_endpoints(args: argparse.Namespace) -> tuple[str, list[str], list[str]]
     return rig, listen, connect
 
 
-def parse_devices(text: str | None) -> list[Device]:
-    """``coils,raman`` -> the devices (all four for None)."""
+def parse_devices(text: str | None) -> list[str]:
+    """``coils,raman`` -> simulated devices (all four for None)."""
+    from sim_backend.instrument import DEVICES
+
     if text is None:
         return list(DEVICES)
     names = [n.strip() for n in text.split(",") if n.strip()]
     unknown = [n for n in names if n not in DEVICES]
     if unknown or not names:
         raise UserError(f"unknown devices {unknown or text!r}; devices: {', '.join(DEVICES)}")
-    return names  # type: ignore[return-value]
+    return names
 
 
-def sim_node_from_args(args: argparse.Namespace, rig: str, devices: list[Device]) -> DriverNode:
+def sim_node_from_args(args: argparse.Namespace, rig: str, devices: list[str]) -> DriverNode:
     """The simulated node of ``devices``, from the options of ``add_sim_options``."""
     from gctl.config.loader import ConfigError
     from sim_backend.config import load_simulator_config

@@ -20,7 +20,8 @@ from gctl.cli.backend import (
     sim_node_from_args,
 )
 from gctl.cli.common import UserError, add_json_option
-from gctl.protocol.keys import DEVICES, check_name
+from gctl.protocol.devices import REGISTRY
+from gctl.protocol.keys import check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
 
 BUILTIN = {"scpi-coils": "gctl.drivers.scpi_coils:drivers"}
@@ -54,7 +55,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="The device suite of gctl.conformance. It COMMANDS the device (for shot: "
         "the other devices must be running too): use it on hardware that is safe to drive.",
     )
-    check.add_argument("--device", required=True, choices=DEVICES)
+    check.add_argument("--device", required=True, help="a registered device, e.g. coils")
     check.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
     check.add_argument("--connect", metavar="ENDPOINT", default=DEFAULT_ENDPOINT)
     check.add_argument(
@@ -100,10 +101,11 @@ def run_check(args: argparse.Namespace) -> int:
     from gctl.conformance import check_device
     from gctl.protocol.transport import open_session
 
+    spec = REGISTRY.get(args.device)  # UnknownDeviceError (a UserError) lists the devices
     try:
         rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
         with open_session(connect=[endpoint]) as session:
-            results = check_device(session, rig, args.device, args.timeout)
+            results = check_device(session, rig, spec, args.timeout)
     except Exception as exc:  # zenoh.ZError when nothing listens there
         raise UserError(f"cannot check {args.connect}: {exc}") from None
     return report_checks(args, f"{args.device} of rig {rig!r}", endpoint, results)

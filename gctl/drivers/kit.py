@@ -1,8 +1,10 @@
 """Driver bases and the node that serves them: the Zenoh plumbing written once.
 
-A driver author subclasses ``SettingsDriver`` (raman, source_mass, coils) and writes ``apply``
-(set the hardware, return what it actually holds), ``read`` (read it back) and optionally
-``fault`` (e.g. the instrument's error queue), or ``ShotDriver`` and writes ``shoot``.
+A driver names its device's registered ``DeviceSpec`` (gctl.protocol.devices) as ``spec``.
+A driver author subclasses ``SettingsDriver`` (raman, source_mass, coils, ...) and writes
+``apply`` (set the hardware, return what it actually holds), ``read`` (read it back) and
+optionally ``fault`` (e.g. the instrument's error queue); ``SensorDriver`` (a read-only device:
+a thermometer, a tiltmeter) and writes ``read``; or ``ShotDriver`` and writes ``shoot``.
 ``DriverNode`` does the rest: the command, limits and readback queryables
 (``gctl.protocol.server.DeviceServer``), limit checks before anything is applied, the state
 publications (also the readback when the node starts, so followers learn a restarted device's
@@ -18,40 +20,38 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import ClassVar, Generic, TypeVar
+from typing import Any, ClassVar, Generic, Protocol
 
 import zenoh
 
 from gctl.backend_process import READY
-from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
-from gctl.protocol.keys import Device, check_name, node_key, shots_key
-from gctl.protocol.messages import (
-    CoilSettings,
-    Message,
-    RamanSettings,
-    ShotResult,
-    ShotTrigger,
-    SourceMassSettings,
-)
+from gctl.protocol.devices import REGISTRY, SHOT, DeviceSpec, Kind, R, S
+from gctl.protocol.keys import check_name, node_key, shots_key
+from gctl.protocol.messages import Message, ShotResult, ShotTrigger
 from gctl.protocol.server import DeviceFaultError, DeviceServer, DeviceStateError
 from gctl.protocol.transport import session_config
 
 log = logging.getLogger(__name__)
 
 LEASE_MS = 2000  # a hung node loses its liveliness token after this (NOTES-zenoh-mcap.md)
-SETTINGS_TYPES: dict[Device, type[Message]] = {
-    "raman": RamanSettings,
-    "source_mass": SourceMassSettings,
-    "coils": CoilSettings,
-}
-S = TypeVar("S", RamanSettings, SourceMassSettings, CoilSettings)
-Limits = RamanLimits | SourceMassLimits | CoilLimits
+
+
+def settings_types() -> dict[str, type[Message]]:
+    """The settings model of every registered settings device, by name."""
+    return {s.name: s.settings for s in REGISTRY.of_kind("settings")}  # type: ignore[misc]
+
+
+class Limits(Protocol):
+    """A device's limits model (gctl.limits): ``check`` raises LimitError naming the limit."""
+
+    def check(self, settings: Any, /) -> None: ...
 
 
 class Driver(ABC):
-    """What every driver has: the device it implements, hooks for the node's life."""
+    """What every driver has: the spec of the device it implements, hooks for the node's life."""
 
-    device: ClassVar[Device]
+    spec: ClassVar[DeviceSpec[Any, Any, Any]]
+    kind: ClassVar[Kind]
 
     def start(self, session: zenoh.Session, rig: str) -> None:  # noqa: B027 (optional hook)
         """Called once the node's session is open (e.g. to follow other devices); default none."""
@@ -67,7 +67,7 @@ class Driver(ABC):
 class SettingsDriver(Driver, Generic[S]):
     """A device with settings: the node checks ``limits`` and then calls ``apply``."""
 
-    settings_type: ClassVar[type[Message]]
+    kind = "settings"
     limits: Limits
 
     @abstractmethod
@@ -80,10 +80,22 @@ class SettingsDriver(Driver, Generic[S]):
         """The settings the device holds now, read back from it."""
 
 
+class SensorDriver(Driver, Generic[R]):
+    """A read-only device (no settings): the node serves its reading as the readback."""
+
+    kind = "sensor"
+
+    @abstractmethod
+    def read(self) -> R:
+        """A reading now (the sequencer asks once per block or after every shot, as the
+        spec's ``read_every`` says)."""
+
+
 class ShotDriver(Driver):
     """The shot device: take one shot and report the settings it was taken with."""
 
-    device: ClassVar[Device] = "shot"
+    spec = SHOT
+    kind = "trigger"
 
     @abstractmethod
     def shoot(self, trigger: ShotTrigger) -> ShotResult:
@@ -97,38 +109,43 @@ class _Served:
         self.driver = driver
         self._last_shot_id = -1
         self._lock = threading.Lock()
+        spec = driver.spec
         if isinstance(driver, SettingsDriver):
-            self.server: DeviceServer = DeviceServer(
-                session,
-                rig,
-                driver.device,
-                driver.settings_type,
-                self._apply,
-                driver.limits,
-                readback=driver.read,
+            self.server = DeviceServer(
+                session, rig, spec, self._apply, driver.limits, readback=self.read
             )
+        elif isinstance(driver, SensorDriver):
+            self.server = DeviceServer(session, rig, spec, None, readback=self.read)
         else:
             assert isinstance(driver, ShotDriver)
-            self.server = DeviceServer(
-                session, rig, "shot", ShotTrigger, self._shoot, None, shots_key(rig)
-            )
+            self.server = DeviceServer(session, rig, spec, self._shoot, None, shots_key(rig))
 
     def _checked_fault(self) -> None:
         fault = self.driver.fault()
         if fault:
             raise DeviceFaultError(fault)
 
+    def _checked_type(self, message: Message) -> Message:
+        if type(message) is not self.driver.spec.readback:
+            raise TypeError(f"{self.driver.spec.name} driver returned a {type(message).__name__}")
+        return message
+
     def _apply(self, settings: Message) -> Message:
         driver = self.driver
         assert isinstance(driver, SettingsDriver)
-        driver.limits.check(settings)  # type: ignore[arg-type]
+        driver.limits.check(settings)
         with self._lock:
-            applied = driver.apply(settings)  # type: ignore[arg-type]
+            applied = driver.apply(settings)
             self._checked_fault()
-        if type(applied) is not driver.settings_type:
-            raise TypeError(f"{driver.device} driver returned a {type(applied).__name__}")
-        log.info("%s applied %s", driver.device, applied.model_dump_json())
+        self._checked_type(applied)
+        log.info("%s applied %s", driver.spec.name, applied.model_dump_json())
         return applied
+
+    def read(self) -> Message:
+        """The readback: the settings held, or a sensor's reading."""
+        driver = self.driver
+        assert isinstance(driver, SettingsDriver | SensorDriver)
+        return self._checked_type(driver.read())
 
     def _shoot(self, trigger: ShotTrigger) -> Message:
         driver = self.driver
@@ -161,9 +178,15 @@ class DriverNode:
     """Serves ``drivers`` as node ``name`` of ``rig`` until ``stop`` is set."""
 
     def __init__(self, rig: str, name: str, drivers: Sequence[Driver]) -> None:
-        devices = [d.device for d in drivers]
+        devices = [d.spec.name for d in drivers]
         if len(set(devices)) != len(devices):
             raise ValueError(f"a device served twice: {devices}")
+        for d in drivers:
+            if REGISTRY.get(d.spec.name) is not d.spec or d.spec.kind != d.kind:
+                raise ValueError(
+                    f"{type(d).__name__}: its spec is not the registered {d.kind} device "
+                    f"{d.spec.name}"
+                )
         self.rig = check_name(rig)
         self.name = check_name(name, "node name")
         self.drivers = list(drivers)
@@ -186,15 +209,15 @@ class DriverNode:
                         driver.start(session, self.rig)
                         served.append(_Served(session, self.rig, driver))
                     for s in served:
-                        if isinstance(s.driver, SettingsDriver):
-                            s.server.publish(s.driver.read())
+                        if isinstance(s.driver, SettingsDriver | SensorDriver):
+                            s.server.publish(s.read())
                     token = session.liveliness().declare_token(node_key(self.rig, self.name))
                     try:
                         log.info(
                             "node %s of rig %s serves %s",
                             self.name,
                             self.rig,
-                            ", ".join(d.device for d in self.drivers),
+                            ", ".join(d.spec.name for d in self.drivers),
                         )
                         on_ready()
                         while not stop.wait(0.2):
@@ -209,7 +232,7 @@ class DriverNode:
                 try:
                     driver.close()
                 except Exception:
-                    log.exception("%s: close failed", driver.device)
+                    log.exception("%s: close failed", driver.spec.name)
 
 
 def run_node(
@@ -226,7 +249,7 @@ def run_node(
     if exit_on_stdin_eof:
         threading.Thread(target=_stop_on_eof, args=(stop,), daemon=True).start()
     where = f"listen={listen[0]}" if listen else f"connect={connect[0]}"
-    devices = ",".join(d.device for d in node.drivers)
+    devices = ",".join(d.spec.name for d in node.drivers)
 
     def ready() -> None:
         print(f"{READY} rig={node.rig} {where} devices={devices}", flush=True)

@@ -18,7 +18,7 @@ from collections.abc import Sequence
 import zenoh
 from pydantic import ValidationError
 
-from gctl.protocol.keys import Device, state_key
+from gctl.protocol.keys import state_key
 from gctl.protocol.messages import Empty, Message
 
 log = logging.getLogger(__name__)
@@ -31,13 +31,13 @@ class StateMirror:
         self,
         session: zenoh.Session,
         rig: str,
-        types: dict[Device, type[Message]],
+        types: dict[str, type[Message]],
         poll_s: float = 0.2,
     ) -> None:
         self._session = session
         self._rig = rig
         self._types = dict(types)
-        self._values: dict[Device, Message] = {}
+        self._values: dict[str, Message] = {}
         self._lock = threading.Lock()
         self._stop = threading.Event()
         self._poll_s = poll_s
@@ -47,11 +47,11 @@ class StateMirror:
         self._thread = threading.Thread(target=self._poll, name="state-mirror", daemon=True)
         self._thread.start()
 
-    def get(self, device: Device) -> Message | None:
+    def get(self, device: str) -> Message | None:
         with self._lock:
             return self._values.get(device)
 
-    def missing(self) -> Sequence[Device]:
+    def missing(self) -> Sequence[str]:
         with self._lock:
             return [d for d in self._types if d not in self._values]
 
@@ -62,7 +62,7 @@ class StateMirror:
             sub.undeclare()
         self._subs.clear()
 
-    def _store(self, device: Device, payload: bytes) -> None:
+    def _store(self, device: str, payload: bytes) -> None:
         try:
             value = self._types[device].model_validate_json(payload)
         except ValidationError as exc:
@@ -74,7 +74,7 @@ class StateMirror:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         device = str(sample.key_expr).split("/")[2]
         if device in self._types:
-            self._store(device, sample.payload.to_bytes())  # type: ignore[arg-type]
+            self._store(device, sample.payload.to_bytes())
 
     def _poll(self) -> None:
         while not self._stop.is_set():

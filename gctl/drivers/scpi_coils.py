@@ -21,6 +21,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from gctl.config.loader import apply_overrides, read_toml, validate
 from gctl.drivers.kit import SettingsDriver
 from gctl.limits import CoilLimits
+from gctl.protocol.devices import COILS
 from gctl.protocol.messages import CoilSettings
 
 log = logging.getLogger(__name__)
@@ -84,8 +85,7 @@ class CurrentSource:
 class ScpiCoils(SettingsDriver[CoilSettings]):
     """The coils device on two current sources; the outputs stay as they are at close."""
 
-    device = "coils"
-    settings_type = CoilSettings
+    spec = COILS
 
     def __init__(self, config: ScpiCoilsConfig) -> None:
         library = config.visa_library

@@ -3,28 +3,24 @@
 Every command is a Zenoh query with a timeout; an error reply raises ``RequestError`` (carrying the
 device's ``ErrorReply``), a missing or late reply raises ``NoReplyError``, a reply that does not
 validate raises ``BadReplyError``. ``request`` returns a
-``Pending`` at once so that several shot triggers can be in flight.
+``Pending`` at once so that several shot triggers can be in flight. Devices are ``DeviceSpec``s
+(gctl.protocol.devices): a request is typed by its spec, ``command(RAMAN, settings)`` returns
+``RamanSettings``; timeouts are the specs' ``timeout_s``.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Iterable, Mapping
-from typing import Generic
+from typing import Any, Generic
 
 import zenoh
 from pydantic import ValidationError
 
 from gctl.errors import RigError
-from gctl.protocol.keys import DEVICES, Device, cmd_key, limits_key
-from gctl.protocol.messages import Empty, ErrorReply, M, Message
-
-DEFAULT_TIMEOUTS_S: Mapping[Device, float] = {
-    "raman": 10.0,
-    "source_mass": 300.0,  # a real move takes tens of seconds
-    "coils": 10.0,
-    "shot": 30.0,
-}
+from gctl.protocol.devices import REGISTRY, DeviceSpec, L, R, S
+from gctl.protocol.keys import PREFIX, check_name, limits_key, state_key
+from gctl.protocol.messages import Empty, ErrorReply, M
 
 
 class NoReplyError(RigError, RuntimeError):
@@ -73,49 +69,75 @@ class Pending(Generic[M]):
         raise RequestError(self._device, error)
 
 
+def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
+    """Where a request to ``spec`` goes: its ``cmd`` key, or a sensor's ``state`` (readback)."""
+    return f"{PREFIX}/{check_name(rig)}/{spec.name}/{spec.request_leaf}"
+
+
 class RigClient:
-    """Queries the devices of one rig. Holds one querier per device (declared once)."""
+    """Queries the devices of one rig: every device registered when it is made (or
+    ``devices``). Holds one querier per device (declared once); ``timeouts_s`` overrides the
+    specs' timeouts by device name (e.g. the sequencer's shot timeout)."""
 
     def __init__(
         self,
         session: zenoh.Session,
         rig: str,
-        timeouts_s: Mapping[Device, float] = DEFAULT_TIMEOUTS_S,
+        timeouts_s: Mapping[str, float] | None = None,
+        devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None,
     ) -> None:
         self.rig = rig
         self._session = session
+        self.devices = tuple(REGISTRY if devices is None else devices)
+        timeouts_s = timeouts_s or {}
         block = zenoh.CongestionControl.BLOCK
         self._queriers = {
-            d: session.declare_querier(
-                cmd_key(rig, d), timeout=timeouts_s[d], congestion_control=block
+            d.name: session.declare_querier(
+                request_key(rig, d),
+                timeout=timeouts_s.get(d.name, d.timeout_s),
+                congestion_control=block,
             )
-            for d in DEVICES
+            for d in self.devices
         }
 
-    def request(self, device: Device, message: Message, reply_type: type[M]) -> Pending[M]:
-        handler = self._queriers[device].get(payload=message.model_dump_json())
-        return Pending(device, handler, reply_type)
+    def request(self, spec: DeviceSpec[S, R, L], message: S) -> Pending[R]:
+        """Send a command (or a sensor's readback query, ``message`` = Empty()) at once."""
+        handler = self._queriers[spec.name].get(payload=message.model_dump_json())
+        return Pending(spec.name, handler, spec.readback)
 
-    def command(self, device: Device, message: Message, reply_type: type[M]) -> M:
+    def command(self, spec: DeviceSpec[S, R, L], message: S) -> R:
         """Send a command and wait for the acknowledgement (the applied settings)."""
-        return self.request(device, message, reply_type).result()
+        return self.request(spec, message).result()
 
-    def limits(self, device: Device, limits_type: type[M], timeout_s: float = 5.0) -> M:
+    def read(self, spec: DeviceSpec[S, R, L]) -> R:
+        """The device's readback: the settings it holds, or a sensor's reading now."""
+        if spec.kind == "sensor":
+            return self.request(spec, Empty()).result()  # type: ignore[arg-type]
+        return self._get(spec.name, state_key(self.rig, spec.name), spec.timeout_s, spec.readback)
+
+    def limits(self, spec: DeviceSpec[S, R, L], timeout_s: float = 5.0) -> L:
+        assert spec.limits is not None, f"{spec.name} has no limits"
+        return self._get(spec.name, limits_key(self.rig, spec.name), timeout_s, spec.limits)
+
+    def _get(self, device: str, key: str, timeout_s: float, reply_type: type[M]) -> M:
         handler = self._session.get(
-            limits_key(self.rig, device),
+            key,
             payload=Empty().model_dump_json(),
             timeout=timeout_s,
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
-        return Pending(device, handler, limits_type).result()
+        return Pending(device, handler, reply_type).result()
 
-    def wait_ready(self, devices: Iterable[Device] = DEVICES, timeout_s: float = 10.0) -> None:
-        """Wait until every device's command key is served; NoReplyError names the missing ones."""
+    def wait_ready(
+        self, devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None, timeout_s: float = 10.0
+    ) -> None:
+        """Wait until every device (default: all of this client's) is served; NoReplyError
+        names the ones no node serves."""
         deadline = time.monotonic() + timeout_s
-        missing = list(devices)
+        missing = [d.name for d in (self.devices if devices is None else devices)]
         while missing:
             missing = [d for d in missing if not self._queriers[d].matching_status.matching]
             if missing and time.monotonic() > deadline:
-                raise NoReplyError(f"rig {self.rig!r}: no device serves {', '.join(missing)}")
+                raise NoReplyError(f"rig {self.rig!r}: no node serves {', '.join(missing)}")
             if missing:
                 time.sleep(0.02)

@@ -2,19 +2,19 @@
 
 gctl/<rig>/<device>/cmd      queryable: a command in, the applied settings or an error out
 gctl/<rig>/<device>/limits   queryable: the device's limits (empty query payload)
-gctl/<rig>/<device>/state    publication: the settings after every applied command
+gctl/<rig>/<device>/state    publication: the settings after every applied command; queryable:
+                             the readback (a sensor's reading)
 gctl/<rig>/shots             publication: every shot result
 gctl/<rig>/node/<name>       liveliness token of each running node
+
+``<device>`` is a registered device (gctl.protocol.devices).
 """
 
 from __future__ import annotations
 
 import re
-from typing import Literal, get_args
 
 PREFIX = "gctl"
-Device = Literal["raman", "source_mass", "coils", "shot"]
-DEVICES: tuple[Device, ...] = get_args(Device)
 _NAME = re.compile(r"^[A-Za-z0-9_-]{1,64}$")
 
 
@@ -25,21 +25,22 @@ def check_name(name: str, what: str = "rig name") -> str:
     return name
 
 
-def _device(rig: str, device: Device, leaf: str) -> str:
-    if device not in DEVICES:
-        raise ValueError(f"unknown device {device!r}; devices: {', '.join(DEVICES)}")
-    return f"{PREFIX}/{check_name(rig)}/{device}/{leaf}"
+def _device(rig: str, device: str, leaf: str) -> str:
+    """A key of a registered device (UnknownDeviceError names the registered ones)."""
+    from gctl.protocol.devices import REGISTRY  # it imports this module
+
+    return f"{PREFIX}/{check_name(rig)}/{REGISTRY.get(device).name}/{leaf}"
 
 
-def cmd_key(rig: str, device: Device) -> str:
+def cmd_key(rig: str, device: str) -> str:
     return _device(rig, device, "cmd")
 
 
-def limits_key(rig: str, device: Device) -> str:
+def limits_key(rig: str, device: str) -> str:
     return _device(rig, device, "limits")
 
 
-def state_key(rig: str, device: Device) -> str:
+def state_key(rig: str, device: str) -> str:
     return _device(rig, device, "state")
 
 

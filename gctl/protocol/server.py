@@ -1,8 +1,9 @@
 """Device side of the protocol: serve one device's command, limits and readback keys.
 
 A driver (the simulator or a real one) supplies a handler that applies a validated command and
-returns the settings actually applied (or a shot result). ``DeviceServer`` parses, calls it, and
-turns every failure into an ``ErrorReply``: ``invalid`` (bad message), ``limit`` (LimitError),
+returns the settings actually applied (or a shot result); a read-only sensor has no handler,
+only a readback. ``DeviceServer`` parses (the models of the device's ``DeviceSpec``), calls it,
+and turns every failure into an ``ErrorReply``: ``invalid`` (bad message), ``limit`` (LimitError),
 ``state`` (DeviceStateError), ``internal`` (DeviceFaultError or anything else). Applied settings are
 published on the state key *before* the reply goes out, so a node that follows the publications
 (a split shot device) has them before the sequencer can trigger the next shot.
@@ -12,7 +13,7 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Callable
-from typing import Generic
+from typing import Any
 
 import zenoh
 from pydantic import ValidationError
@@ -20,8 +21,9 @@ from pydantic import ValidationError
 from gctl.config.loader import format_validation_error
 from gctl.errors import GctlError
 from gctl.limits import LimitError
-from gctl.protocol.keys import Device, cmd_key, limits_key, state_key
-from gctl.protocol.messages import Empty, ErrorReply, M, Message
+from gctl.protocol.devices import DeviceSpec
+from gctl.protocol.keys import cmd_key, limits_key, state_key
+from gctl.protocol.messages import Empty, ErrorReply, Message
 
 log = logging.getLogger(__name__)
 
@@ -34,24 +36,25 @@ class DeviceFaultError(GctlError, RuntimeError):
     """The device reported a fault (e.g. an instrument error queue entry)."""
 
 
-class DeviceServer(Generic[M]):
-    """Serves ``gctl/<rig>/<device>/cmd``, ``/limits`` if given and a readback query on
-    ``/state`` if ``readback`` is given; keep a reference to it for as long as it should serve
-    (queryables are undeclared when garbage-collected), or ``close()`` it."""
+class DeviceServer:
+    """Serves ``gctl/<rig>/<device>/cmd`` if ``handler`` is given (it gets the spec's
+    ``settings`` model), ``/limits`` if given and a readback query on ``/state`` if
+    ``readback`` is given; keep a reference to it for as long as it should serve (queryables
+    are undeclared when garbage-collected), or ``close()`` it."""
 
     def __init__(
         self,
         session: zenoh.Session,
         rig: str,
-        device: Device,
-        request_type: type[M],
-        handler: Callable[[M], Message],
+        spec: DeviceSpec[Any, Any, Any],
+        handler: Callable[[Any], Message] | None,
         limits: Message | None = None,
         publish_key: str | None = None,
         readback: Callable[[], Message] | None = None,
     ) -> None:
+        device = spec.name
         self.device = device
-        self._request_type = request_type
+        self._request_type = spec.settings
         self._handler = handler
         self._readback = readback
         self._publisher = session.declare_publisher(
@@ -59,7 +62,12 @@ class DeviceServer(Generic[M]):
             congestion_control=zenoh.CongestionControl.BLOCK,
         )
         self._limits_json = limits.model_dump_json() if limits is not None else None
-        self._queryables = [session.declare_queryable(cmd_key(rig, device), self._on_command)]
+        self._queryables = []
+        if handler is not None:
+            assert self._request_type is not None, f"{device} takes no commands"
+            self._queryables.append(
+                session.declare_queryable(cmd_key(rig, device), self._on_command)
+            )
         if limits is not None:
             self._queryables.append(
                 session.declare_queryable(limits_key(rig, device), self._on_limits)
@@ -81,6 +89,7 @@ class DeviceServer(Generic[M]):
 
     def _on_command(self, query: zenoh.Query) -> None:
         payload = query.payload.to_bytes() if query.payload is not None else b""
+        assert self._request_type is not None and self._handler is not None
         try:
             request = self._request_type.model_validate_json(payload)
         except ValidationError as exc:

@@ -1,20 +1,27 @@
-"""Device commands of a run, each one logged: the request, then the acknowledgement or the error.
+"""Device commands and sensor reads of a run, each one logged: the request, then the
+acknowledgement (or reading) or the error.
 
 ``DeviceCommands.ensure`` commands settings unless they are the last ones the device
 acknowledged (blocks that keep the mass, detuning or coils send nothing); ``forget()`` makes the
 next ``ensure`` command everything again (after a pause: a restarted driver holds defaults).
 A refused command (``RequestError``) or one nobody answered (``NoReplyError``) is logged on
-/errors as a ``CommandError`` and raised.
+/errors as a ``CommandError`` and raised. ``echo_mismatches`` compares a shot with the settings
+acknowledged (gctl.protocol.echo). ``read_sensors`` reads the registered read-only devices that
+are read at that moment (``DeviceSpec.read_every``: per block or after every shot) and logs each
+reading on /<device>/reading; a failed read is logged on /errors and the run goes on (a sensor
+node that leaves is noticed by its liveliness token, like any node).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
+from typing import Any
 
 from gctl import records
-from gctl.protocol.client import NoReplyError, RequestError, RigClient
-from gctl.protocol.keys import Device
-from gctl.protocol.messages import M, Message
+from gctl.protocol.client import BadReplyError, NoReplyError, RequestError, RigClient
+from gctl.protocol.devices import DeviceSpec, L, R, ReadEvery, S
+from gctl.protocol.echo import echo_mismatches
+from gctl.protocol.messages import Empty, Message, ShotResult, ShotTrigger
 
 Write = Callable[[str, Message], None]  # (topic, message): into the run's log
 
@@ -28,14 +35,15 @@ class DeviceCommands:
         self._acks: dict[str, Message] = {}
         self._requested: dict[str, Message] = {}
 
-    def ensure(self, device: Device, settings: M, reply_type: type[M]) -> M:
+    def ensure(self, spec: DeviceSpec[S, R, L], settings: S) -> R:
         """Command ``settings`` unless they were the last ones commanded (and acknowledged)."""
+        device = spec.name
         if self._requested.get(device) == settings:
             return self._acks[device]  # type: ignore[return-value]
         self._requested.pop(device, None)
         self._write(records.device_topic(device, "cmd"), settings)
         try:
-            ack = self.rig.command(device, settings, reply_type)
+            ack = self.rig.command(spec, settings)
         except RequestError as exc:
             self.log_error(device, settings, exc.error, str(exc))
             raise
@@ -47,12 +55,35 @@ class DeviceCommands:
         self._requested[device] = settings
         return ack
 
+    def ensure_all(
+        self, settings: Iterable[tuple[DeviceSpec[Any, Any, Any], Message]]
+    ) -> dict[str, Message]:
+        """``ensure`` each (device, settings) in order; the acknowledgements by device name."""
+        return {spec.name: self.ensure(spec, message) for spec, message in settings}
+
     def forget(self) -> None:
         """The device state is unknown: command every setting again."""
         self._requested.clear()
 
+    def echo_mismatches(self, shot: ShotResult, trigger: ShotTrigger) -> list[str]:
+        """What ``shot`` reports otherwise than acknowledged (and triggered), named."""
+        return echo_mismatches(shot, self._acks, trigger)
+
+    def read_sensors(self, when: ReadEvery) -> None:
+        """Read and log every sensor of the rig read ``when`` (once per block, or per shot)."""
+        for spec in self.rig.devices:
+            if spec.read_every != when:
+                continue
+            try:
+                reading = self.rig.read(spec)
+            except (NoReplyError, BadReplyError, RequestError) as exc:
+                error = exc.error if isinstance(exc, RequestError) else None
+                self.log_error(spec.name, Empty(), error, str(exc))
+                continue
+            self._write(records.device_topic(spec.name, "reading"), reading)
+
     def log_error(self, device: str, request: Message, error: object, message: str) -> None:
-        """A command (or shot trigger) that failed, on /errors."""
+        """A command (or shot trigger, or sensor read) that failed, on /errors."""
         self._write(
             records.ERRORS,
             records.CommandError(

@@ -30,26 +30,11 @@ from analysis.gvalue import AnalysisSettings, GResult
 from gctl import records
 from gctl.config.schema import ApparatusConfig
 from gctl.errors import UserError
-from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
 from gctl.logfile import CampaignLog
-from gctl.protocol.apparatus import coil_settings
-from gctl.protocol.client import (
-    DEFAULT_TIMEOUTS_S,
-    BadReplyError,
-    NoReplyError,
-    Pending,
-    RequestError,
-    RigClient,
-)
+from gctl.protocol.client import BadReplyError, NoReplyError, Pending, RequestError, RigClient
+from gctl.protocol.devices import RAMAN, SHOT
 from gctl.protocol.keys import node_wildcard, state_wildcard
-from gctl.protocol.messages import (
-    CoilSettings,
-    Message,
-    RamanSettings,
-    ShotResult,
-    ShotTrigger,
-    SourceMassSettings,
-)
+from gctl.protocol.messages import CoilSettings, Message, RamanSettings, ShotResult, ShotTrigger
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
 from gctl.sequencer.commands import DeviceCommands
@@ -60,12 +45,6 @@ from gctl.sequencer.predict import Predictions
 from gctl.sequencer.scan import FitError, Phase, ellipse_phase, fit_scan
 from gctl.sequencer.states import RunState, RunStateMachine
 from gctl.sequencer.work import BlockData, LoggedWork, todo
-
-STATE_MODELS: dict[str, type[Message]] = {
-    "raman": RamanSettings,
-    "source_mass": SourceMassSettings,
-    "coils": CoilSettings,
-}
 
 
 class PlanError(UserError, ValueError):
@@ -106,7 +85,7 @@ class Sequencer:
         self.plan = plan
         self.cfg = cfg
         self.predictions = predictions
-        self.rig = RigClient(session, plan.rig, {**DEFAULT_TIMEOUTS_S, "shot": plan.shot_timeout()})
+        self.rig = RigClient(session, plan.rig, {SHOT.name: plan.shot_timeout()})
         self._stop = stop
         self.progress = progress
         self._rec: Recorder | None = None
@@ -154,11 +133,7 @@ class Sequencer:
         self.machine.to("validating", "checking the plan against the rig's limits")
         try:
             self.rig.wait_ready(timeout_s=timeout_s)
-            limits = schedule.RigLimits(
-                raman=self.rig.limits("raman", RamanLimits),
-                source_mass=self.rig.limits("source_mass", SourceMassLimits),
-                coils=self.rig.limits("coils", CoilLimits),
-            )
+            limits = schedule.rig_limits(self.rig)
             positions = {b.position for b in self.blocks}
             predicted = {p: self.predictions.delta_nu0_hz(p) for p in sorted(positions)}
             problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
@@ -278,7 +253,7 @@ class Sequencer:
             applied = ack.detuning_hz
             self.pauses.resumed()
             self._write(records.BLOCKS, self._block_record(index, spec, ack, len(left)))
-            left, lost = self._shots(spec, ack, left, shots)
+            left, lost = self._shots(left, shots)
             if lost:
                 self.pauses.wait_for_rig(lost)
             elif left and self.pauses.pause_requested:
@@ -287,20 +262,10 @@ class Sequencer:
         return BlockData.build(applied, self._logged.shots.get(index, {}), shots)
 
     def _apply(self, spec: schedule.BlockSpec, detuning_hz: float) -> RamanSettings:
-        """Command the block's coils, mass position and Raman setting (unless unchanged)."""
-        coils = coil_settings(self.cfg.coils).model_copy(
-            update={"pulse_enabled": spec.pulse_enabled}
-        )
-        self.commands.ensure("coils", coils, CoilSettings)
-        self.commands.ensure(
-            "source_mass", SourceMassSettings(position=spec.position), SourceMassSettings
-        )
-        raman = RamanSettings(
-            detuning_hz=detuning_hz,
-            k_sign=spec.k_sign,
-            T_s=self.cfg.interferometer.T_s,  # type: ignore[arg-type]
-        )
-        return self.commands.ensure("raman", raman, RamanSettings)
+        """Command the block's settings (unless unchanged), then read the per-block sensors."""
+        acks = self.commands.ensure_all(schedule.block_settings(self.cfg, spec, detuning_hz))
+        self.commands.read_sensors("block")
+        return acks[RAMAN.name]  # type: ignore[return-value]
 
     def _block_record(
         self, index: int, spec: schedule.BlockSpec, ack: RamanSettings, n_shots: int
@@ -317,13 +282,7 @@ class Sequencer:
             n_shots=n_shots,
         )
 
-    def _shots(
-        self,
-        spec: schedule.BlockSpec,
-        raman: RamanSettings,
-        left: list[int | None],
-        out: list[ShotResult],
-    ) -> tuple[list[int | None], str]:
+    def _shots(self, left: list[int | None], out: list[ShotResult]) -> tuple[list[int | None], str]:
         """Send the triggers of ``left`` (pipelined) until done, a pause or stop request, or a
         lost node; collect every reply. Returns (triggers still to send, why shots were lost)."""
         pending: deque[tuple[int | None, ShotTrigger, Pending[ShotResult]]] = deque()
@@ -334,7 +293,7 @@ class Sequencer:
             nonlocal lost
             k, trigger, reply = pending.popleft()
             try:
-                out.append(self._collect(reply, spec, raman))
+                out.append(self._collect(reply, trigger))
             except NoReplyError as exc:
                 missed.append(k)
                 lost = lost or str(exc)
@@ -345,7 +304,7 @@ class Sequencer:
             if self.pauses.interrupted() or lost:
                 break
             trigger = ShotTrigger(shot_id=self._next_shot, k_sign=k)  # type: ignore[arg-type]
-            pending.append((k, trigger, self.rig.request("shot", trigger, ShotResult)))
+            pending.append((k, trigger, self.rig.request(SHOT, trigger)))
             self._next_shot += 1
             sent += 1
             if len(pending) >= self.plan.window:
@@ -356,18 +315,15 @@ class Sequencer:
             lost = f"node lost: {', '.join(self.pauses.lost)}"
         return missed + left[sent:], lost
 
-    def _collect(
-        self, pending: Pending[ShotResult], spec: schedule.BlockSpec, raman: RamanSettings
-    ) -> ShotResult:
+    def _collect(self, pending: Pending[ShotResult], trigger: ShotTrigger) -> ShotResult:
         shot = pending.result()
         self._write(records.SHOTS, shot, int(shot.timestamp_s * 1e9))
         self._n_shots += 1
         self.progress(1, None)
-        if shot.mass_position != spec.position or shot.detuning_hz != raman.detuning_hz:
-            raise FaultError(
-                f"shot {shot.shot_id} taken at {shot.mass_position}, {shot.detuning_hz} Hz; "
-                f"expected {spec.position}, {raman.detuning_hz} Hz"
-            )
+        self.commands.read_sensors("shot")
+        mismatches = self.commands.echo_mismatches(shot, trigger)
+        if mismatches:
+            raise FaultError(f"shot {shot.shot_id} not taken as commanded: {'; '.join(mismatches)}")
         return shot
 
     # ---------------------------------------------------------------- records
@@ -387,7 +343,7 @@ class Sequencer:
 
     def _on_state(self, sample: zenoh.Sample) -> None:
         device = str(sample.key_expr).split("/")[2]
-        model = STATE_MODELS.get(device)
+        model = records.topic_model(records.device_topic(device, "state"))
         if model is None:
             return
         try:
@@ -395,4 +351,4 @@ class Sequencer:
         except ValidationError as exc:
             self._event("info", f"invalid {device} state publication: {exc.error_count()} errors")
             return
-        self._write(records.device_topic(device, "state"), state)  # type: ignore[arg-type]
+        self._write(records.device_topic(device, "state"), state)

@@ -1,15 +1,18 @@
-"""Expand a plan into blocks, check it against the rig's limits, estimate its cost."""
+"""Expand a plan into blocks and the settings each commands, check them against the rig's
+limits (fetched from every registered device that has limits), estimate the cost."""
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from gctl.config.schema import ApparatusConfig
-from gctl.limits import CoilLimits, LimitError, RamanLimits, SourceMassLimits
+from gctl.limits import LimitError
 from gctl.protocol.apparatus import coil_settings
+from gctl.protocol.client import RigClient
+from gctl.protocol.devices import COILS, RAMAN, SOURCE_MASS, DeviceSpec
 from gctl.protocol.messages import Message, RamanSettings, SourceMassSettings
 from gctl.sequencer.plan import LETTERS, CampaignPlan, Position
 
@@ -81,45 +84,52 @@ def cost(plan: CampaignPlan, blocks: list[BlockSpec], start: str | None = None) 
     return PlanCost(n, len(blocks), moves, t, n * LOG_BYTES_PER_SHOT)
 
 
-@dataclass(frozen=True)
-class RigLimits:
-    raman: RamanLimits
-    source_mass: SourceMassLimits
-    coils: CoilLimits
+def block_settings(
+    cfg: ApparatusConfig, block: BlockSpec, detuning_hz: float
+) -> list[tuple[DeviceSpec[Any, Any, Any], Message]]:
+    """The settings a block commands, in the order they are commanded: coils, source-mass
+    position, Raman (the detuning last, once the mass is in place)."""
+    coils = coil_settings(cfg.coils).model_copy(update={"pulse_enabled": block.pulse_enabled})
+    raman = RamanSettings(
+        detuning_hz=detuning_hz,
+        k_sign=block.k_sign,  # type: ignore[arg-type]
+        T_s=cfg.interferometer.T_s,
+    )
+    return [
+        (COILS, coils),
+        (SOURCE_MASS, SourceMassSettings(position=block.position)),
+        (RAMAN, raman),
+    ]
+
+
+def rig_limits(rig: RigClient) -> dict[str, Message]:
+    """The limits of every device of ``rig`` that has limits, by device name."""
+    return {d.name: rig.limits(d) for d in rig.devices if d.limits is not None}
 
 
 def check_plan(
     plan: CampaignPlan,
     cfg: ApparatusConfig,
-    limits: RigLimits,
+    limits: Mapping[str, Message],
     predicted_delta_nu0_hz: dict[str, float],
 ) -> list[str]:
-    """Every limit the plan would break (empty: fine). Measurement detunings are checked at the
-    predicted Delta nu_0; the scanned value is checked again when it is commanded."""
+    """Every limit the settings of the plan's blocks would break (empty: fine), each once.
+    Measurement detunings are checked at the predicted Delta nu_0; the scanned value is
+    checked again when it is commanded."""
     problems: list[str] = []
-
-    def check(fn: Callable[[Any], None], settings: Message) -> None:
-        try:
-            fn(settings)
-        except LimitError as exc:
-            if str(exc) not in problems:
-                problems.append(str(exc))
-
-    m = plan.measurement
-    positions = set(plan.scan.positions if plan.scan.enabled else ()) | {
-        LETTERS[c] for c in m.pattern
-    }
-    T = cfg.interferometer.T_s
-    for pos in sorted(positions):
-        check(limits.source_mass.check, SourceMassSettings(position=pos))
-        dnu0 = predicted_delta_nu0_hz[pos]
-        detunings = [dnu0 * (1.0 + m.detuning_offset_rel)]
-        if plan.scan.enabled and pos in plan.scan.positions:
-            detunings += [dnu0 + off for off in plan.scan.offsets_hz]
-        for det in detunings:
-            for k in {plan.scan.k_sign, m.k_sign, -m.k_sign if m.k_reversal else m.k_sign}:
-                check(limits.raman.check, RamanSettings(detuning_hz=det, k_sign=k, T_s=T))
-    coils = coil_settings(cfg.coils)
-    for enabled in {m.pulse_enabled, True}:
-        check(limits.coils.check, coils.model_copy(update={"pulse_enabled": enabled}))
+    for block in scan_blocks(plan) + measurement_blocks(plan):
+        dnu0 = predicted_delta_nu0_hz[block.position]
+        if block.kind == "scan":
+            detuning_hz = dnu0 + block.offset_hz
+        else:
+            detuning_hz = dnu0 * (1.0 + plan.measurement.detuning_offset_rel)
+        for spec, settings in block_settings(cfg, block, detuning_hz):
+            device_limits = limits.get(spec.name)
+            if device_limits is None:
+                continue
+            try:
+                device_limits.check(settings)  # type: ignore[attr-defined]
+            except LimitError as exc:
+                if str(exc) not in problems:
+                    problems.append(str(exc))
     return problems

@@ -10,13 +10,11 @@ import pytest
 import zenoh
 
 from gctl.backend_process import BackendProcess
-from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
-from gctl.protocol import keys
+from gctl.protocol import devices, keys
 from gctl.protocol.client import RequestError, RigClient
 from gctl.protocol.messages import (
     CoilSettings,
     RamanSettings,
-    ShotResult,
     ShotTrigger,
     SourceMassSettings,
 )
@@ -36,28 +34,32 @@ def test_limits_are_served_and_enforced(backend: tuple[str, BackendProcess]) -> 
     with open_session(connect=[endpoint]) as session:
         rig = RigClient(session, "sim")
         rig.wait_ready(timeout_s=10)
-        raman_limits = rig.limits("raman", RamanLimits)
+        raman_limits = rig.limits(devices.RAMAN)
         assert raman_limits.T_s.min == raman_limits.T_s.max == 0.22
-        assert rig.limits("source_mass", SourceMassLimits).positions == ["close", "far"]
-        assert rig.limits("coils", CoilLimits).short_current_a.max == 0.5
+        assert rig.limits(devices.SOURCE_MASS).positions == ["close", "far"]
+        assert rig.limits(devices.COILS).short_current_a.max == 0.5
         refused = [
-            ("raman", RamanSettings(detuning_hz=6e8, k_sign=1, T_s=0.22), "raman.detuning_hz"),
-            ("raman", RamanSettings(detuning_hz=0.0, k_sign=1, T_s=0.3), "raman.T_s"),
-            ("source_mass", SourceMassSettings(position="middle"), "source_mass.positions"),
             (
-                "coils",
+                devices.RAMAN,
+                RamanSettings(detuning_hz=6e8, k_sign=1, T_s=0.22),
+                "raman.detuning_hz",
+            ),
+            (devices.RAMAN, RamanSettings(detuning_hz=0.0, k_sign=1, T_s=0.3), "raman.T_s"),
+            (devices.SOURCE_MASS, SourceMassSettings(position="middle"), "source_mass.positions"),
+            (
+                devices.COILS,
                 COILS.model_copy(update={"short_current_a": 0.8}),
                 "coils.short_current_a",
             ),
         ]
         for device, message, limit in refused:
             with pytest.raises(RequestError) as err:
-                rig.command(device, message, type(message))  # type: ignore[arg-type]
+                rig.command(device, message)
             assert err.value.error.code == "limit"
             assert err.value.error.limit == limit
             assert limit in str(err.value)
         with pytest.raises(RequestError, match="invalid"):
-            rig.command("raman", SourceMassSettings(position="far"), RamanSettings)
+            rig.command(devices.RAMAN, SourceMassSettings(position="far"))  # type: ignore[arg-type]
 
 
 def test_commands_states_and_shots(backend: tuple[str, BackendProcess]) -> None:
@@ -76,14 +78,14 @@ def test_commands_states_and_shots(backend: tuple[str, BackendProcess]) -> None:
         rig = RigClient(session, "sim")
         rig.wait_ready(timeout_s=10)
         ack = rig.command(
-            "raman", RamanSettings(detuning_hz=-16.9e6 + 1.2e-4, k_sign=1, T_s=0.22), RamanSettings
+            devices.RAMAN, RamanSettings(detuning_hz=-16.9e6 + 1.2e-4, k_sign=1, T_s=0.22)
         )
         assert ack.detuning_hz == pytest.approx(-16.9e6, abs=1e-9)  # 1 mHz DDS step
-        rig.command("source_mass", SourceMassSettings(position="close"), SourceMassSettings)
-        rig.command("coils", COILS, CoilSettings)
+        rig.command(devices.SOURCE_MASS, SourceMassSettings(position="close"))
+        rig.command(devices.COILS, COILS)
         base = time.time_ns() // 1000  # above any id used before (as the sequencer does)
         pending = [
-            rig.request("shot", ShotTrigger(shot_id=base + i, k_sign=(1, -1)[i % 2]), ShotResult)
+            rig.request(devices.SHOT, ShotTrigger(shot_id=base + i, k_sign=(1, -1)[i % 2]))
             for i in range(50)
         ]
         results = [p.result() for p in pending]
@@ -93,7 +95,7 @@ def test_commands_states_and_shots(backend: tuple[str, BackendProcess]) -> None:
         assert all(0.0 < r.p_upper < 1.0 and 0.0 < r.p_lower < 1.0 for r in results)
         assert results[1].timestamp_s - results[0].timestamp_s == pytest.approx(1.5)
         with pytest.raises(RequestError, match=r"state.*not above"):
-            rig.command("shot", ShotTrigger(shot_id=base), ShotResult)
+            rig.command(devices.SHOT, ShotTrigger(shot_id=base))
         assert got.wait(5)
         deadline = time.monotonic() + 5
         while len(states) < 3 and time.monotonic() < deadline:

@@ -7,6 +7,7 @@ import pytest
 
 from gctl import records
 from gctl.protocol.client import NoReplyError, RequestError
+from gctl.protocol.devices import RAMAN, DeviceSpec
 from gctl.protocol.messages import ErrorReply, Message, RamanSettings
 from gctl.sequencer.commands import DeviceCommands
 
@@ -18,7 +19,7 @@ class Rig:
         self.sent: list[Message] = []
         self.fail: Exception | None = None
 
-    def command(self, device: str, message: Message, reply_type: type[Message]) -> Message:
+    def command(self, spec: DeviceSpec, message: Message) -> Message:
         self.sent.append(message)
         if self.fail is not None:
             raise self.fail
@@ -42,12 +43,12 @@ def test_sent_once_until_forgotten(setup) -> None:
     commands, rig, log = setup
     a = raman(1e6)
     b = raman(2e6)
-    assert commands.ensure("raman", a, RamanSettings) == a
-    commands.ensure("raman", a, RamanSettings)
+    assert commands.ensure(RAMAN, a) == a
+    commands.ensure(RAMAN, a)
     assert rig.sent == [a]
-    commands.ensure("raman", b, RamanSettings)
+    commands.ensure(RAMAN, b)
     commands.forget()
-    commands.ensure("raman", b, RamanSettings)
+    commands.ensure(RAMAN, b)
     assert rig.sent == [a, b, b]
     assert [t for t, _ in log] == [records.device_topic("raman", k) for k in ("cmd", "ack") * 3]
 
@@ -64,10 +65,10 @@ def test_failures_logged_then_raised(setup, error: Exception, reply: bool) -> No
     a = raman(1e6)
     rig.fail = error
     with pytest.raises(type(error)):
-        commands.ensure("raman", a, RamanSettings)
+        commands.ensure(RAMAN, a)
     topic, logged = log[-1]
     assert topic == records.ERRORS and isinstance(logged, records.CommandError)
     assert logged.request == a.model_dump_json() and (logged.error is not None) == reply
     rig.fail = None
-    commands.ensure("raman", a, RamanSettings)  # not taken as acknowledged: sent again
+    commands.ensure(RAMAN, a)  # not taken as acknowledged: sent again
     assert rig.sent == [a, a]

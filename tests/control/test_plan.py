@@ -63,15 +63,17 @@ def test_missing_plan_file(tmp_path: Path) -> None:
 def test_check_plan_lists_every_problem() -> None:
     cfg = load_apparatus("config1")
     plan, _ = load_plan(None)
-    limits = schedule.RigLimits(
-        raman=RamanLimits(detuning_hz=Range(min=-20e6, max=20e6), T_s=Range(min=0.2, max=0.3)),
-        source_mass=SourceMassLimits(positions=["close", "far"]),
-        coils=CoilLimits(short_current_a=Range(min=0.0, max=0.01)),
-    )
+    limits = {
+        "raman": RamanLimits(detuning_hz=Range(min=-20e6, max=20e6), T_s=Range(min=0.2, max=0.3)),
+        "source_mass": SourceMassLimits(positions=["close", "far"]),
+        "coils": CoilLimits(short_current_a=Range(min=0.0, max=0.01)),
+    }
     problems = schedule.check_plan(plan, cfg, limits, {"close": -16.97e6, "far": 53.27e6})
     assert any("raman.detuning_hz: 53270000 Hz outside" in p for p in problems)
     assert any("coils.short_current_a" in p for p in problems)
-    ok = schedule.RigLimits(
-        RamanLimits(T_s=Range(min=0.22, max=0.22)), SourceMassLimits(), CoilLimits()
-    )
+    ok = {
+        "raman": RamanLimits(T_s=Range(min=0.22, max=0.22)),
+        "source_mass": SourceMassLimits(),
+        "coils": CoilLimits(),
+    }
     assert schedule.check_plan(plan, cfg, ok, {"close": -16.97e6, "far": 53.27e6}) == []

@@ -10,7 +10,7 @@ import zenoh
 from pydantic import ValidationError
 
 from gctl.limits import CoilLimits, LimitError, RamanLimits, Range, SourceMassLimits
-from gctl.protocol import keys
+from gctl.protocol import devices, keys
 from gctl.protocol.client import BadReplyError, NoReplyError, RequestError, RigClient
 from gctl.protocol.messages import (
     CoilSettings,
@@ -137,31 +137,29 @@ def test_request_reply_in_process() -> None:
 
     with open_session(listen=[free_tcp_endpoint()]) as session:
         servers = [
-            DeviceServer(session, "t", "raman", RamanSettings, apply_raman, limits),
-            DeviceServer(session, "t", "shot", ShotTrigger, shoot, None, keys.shots_key("t")),
+            DeviceServer(session, "t", devices.RAMAN, apply_raman, limits),
+            DeviceServer(session, "t", devices.SHOT, shoot, None, keys.shots_key("t")),
         ]
         rig = RigClient(session, "t")
-        rig.wait_ready(["raman", "shot"], timeout_s=5)
-        ack = rig.command(
-            "raman", RamanSettings(detuning_hz=1.04, k_sign=1, T_s=0.22), RamanSettings
-        )
+        rig.wait_ready([devices.RAMAN, devices.SHOT], timeout_s=5)
+        ack = rig.command(devices.RAMAN, RamanSettings(detuning_hz=1.04, k_sign=1, T_s=0.22))
         assert ack.detuning_hz == 1.0
-        assert rig.limits("raman", RamanLimits) == limits
+        assert rig.limits(devices.RAMAN) == limits
         with pytest.raises(RequestError, match=r"limit raman\.T_s") as err:
-            rig.command("raman", RamanSettings(detuning_hz=0.0, k_sign=1, T_s=0.3), RamanSettings)
+            rig.command(devices.RAMAN, RamanSettings(detuning_hz=0.0, k_sign=1, T_s=0.3))
         assert err.value.error.code == "limit"
         with pytest.raises(RequestError, match="invalid"):
-            rig.command("raman", SourceMassSettings(position="far"), RamanSettings)
-        pending = [rig.request("shot", ShotTrigger(shot_id=i), ShotResult) for i in range(20)]
+            rig.command(devices.RAMAN, SourceMassSettings(position="far"))  # type: ignore[arg-type]
+        pending = [rig.request(devices.SHOT, ShotTrigger(shot_id=i)) for i in range(20)]
         assert [p.result().shot_id for p in pending] == list(range(20))
         with pytest.raises(RequestError, match="state"):
-            rig.command("shot", ShotTrigger(shot_id=99), ShotResult)
+            rig.command(devices.SHOT, ShotTrigger(shot_id=99))
         with pytest.raises(RequestError, match=r"internal.*ZeroDivisionError"):
-            rig.command("shot", ShotTrigger(shot_id=98), ShotResult)
+            rig.command(devices.SHOT, ShotTrigger(shot_id=98))
         with pytest.raises(NoReplyError, match="coils"):
-            rig.command("coils", ShotTrigger(shot_id=1), ShotResult)
-        with pytest.raises(NoReplyError, match="no device serves coils"):
-            rig.wait_ready(["coils"], timeout_s=0.1)
+            rig.command(devices.COILS, ShotTrigger(shot_id=1))  # type: ignore[arg-type]
+        with pytest.raises(NoReplyError, match="no node serves coils"):
+            rig.wait_ready([devices.COILS], timeout_s=0.1)
         del servers
     assert len(applied) == 1
 
@@ -187,7 +185,7 @@ def test_invalid_reply_is_a_bad_reply() -> None:
     with open_session() as session:
         queryable = session.declare_queryable(keys.cmd_key("j", "shot"), junk)
         rig = RigClient(session, "j")
-        rig.wait_ready(["shot"], timeout_s=5)
+        rig.wait_ready([devices.SHOT], timeout_s=5)
         with pytest.raises(BadReplyError, match="invalid ShotResult reply"):
-            rig.command("shot", ShotTrigger(shot_id=1), ShotResult)
+            rig.command(devices.SHOT, ShotTrigger(shot_id=1))
         del queryable

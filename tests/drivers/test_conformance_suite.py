@@ -15,8 +15,9 @@ from driver_procs import COIL_DRIVERS, SCPI_SIM, driver, nodes
 
 from gctl.conformance import check_device
 from gctl.protocol.client import NoReplyError, RequestError, RigClient
-from gctl.protocol.keys import DEVICES, node_wildcard
-from gctl.protocol.messages import CoilSettings, ShotResult, ShotTrigger
+from gctl.protocol.devices import BUILTIN, COILS, SHOT
+from gctl.protocol.keys import node_wildcard
+from gctl.protocol.messages import CoilSettings, ShotTrigger
 from gctl.protocol.transport import open_session
 
 BROKEN = Path(__file__).with_name("broken_driver.py")
@@ -30,11 +31,11 @@ def _tokens(session: zenoh.Session, rig: str = "sim") -> list[str]:
 @pytest.mark.parametrize("coils", sorted(COIL_DRIVERS))
 def test_every_device_conforms(split_rig: str, coils: str) -> None:
     with nodes(driver(COIL_DRIVERS[coils], split_rig)), open_session(connect=[split_rig]) as s:
-        for device in DEVICES:
+        for device in BUILTIN:
             results = check_device(s, "sim", device)
             failed = [r for r in results if not r.passed]
             assert not failed, (device, failed)
-            assert len(results) == (8 if device == "shot" else 9)
+            assert len(results) == (8 if device is SHOT else 9)
 
 
 @pytest.mark.parametrize("coils", [pytest.param("sim", marks=pytest.mark.slow), "scpi"])
@@ -56,7 +57,7 @@ def test_stop_and_restart(split_rig: str, coils: str) -> None:
             while name not in _tokens(session) and time.monotonic() < deadline:
                 time.sleep(0.05)
             assert name in _tokens(session)
-            rig.command("coils", want, CoilSettings)
+            rig.command(COILS, want)
             assert node.stop() == 0  # SIGTERM: a clean shutdown
         deadline = time.monotonic() + 3
         while name in _tokens(session) and time.monotonic() < deadline:
@@ -64,12 +65,12 @@ def test_stop_and_restart(split_rig: str, coils: str) -> None:
         assert name not in _tokens(session)
         t0 = time.monotonic()
         with pytest.raises(NoReplyError):
-            rig.command("coils", want, CoilSettings)
+            rig.command(COILS, want)
         assert time.monotonic() - t0 < 2.0
         with nodes(driver(COIL_DRIVERS[coils], split_rig)):
-            rig.wait_ready(["coils"], timeout_s=10)
-            ack = rig.command("coils", want, CoilSettings)
-            shot = rig.command("shot", ShotTrigger(shot_id=time.time_ns() // 1000), ShotResult)
+            rig.wait_ready([COILS], timeout_s=10)
+            ack = rig.command(COILS, want)
+            shot = rig.command(SHOT, ShotTrigger(shot_id=time.time_ns() // 1000))
             assert (shot.bias_current_a, shot.short_current_a) == (
                 ack.bias_current_a,
                 ack.short_current_a,
@@ -94,9 +95,9 @@ def test_scpi_fault_is_reported(split_rig: str) -> None:
     faulty = driver(["scpi-coils", *SCPI_SIM, *wide], split_rig, rig="faulty")
     with nodes(faulty), open_session(connect=[split_rig]) as session:
         rig = RigClient(session, "faulty")
-        rig.wait_ready(["coils"], timeout_s=10)
+        rig.wait_ready([COILS], timeout_s=10)
         with pytest.raises(RequestError) as err:
-            rig.command("coils", settings, CoilSettings)
+            rig.command(COILS, settings)
     assert err.value.error.code == "internal"
     assert "bias source GPIB0::12::INSTR: -100" in err.value.error.message
 
