@@ -1,4 +1,5 @@
-"""Read a campaign log (MCAP) back: run records, shots as columns, blocks, scans, events.
+"""Read a campaign log (MCAP) back: run records, shots as columns, blocks, scans, events, and
+the readings of read-only sensors as columns per device (generically: no registry needed).
 
 Reads the records in file order (never the summary or indexes), so a file whose writer was killed
 (no summary, no footer, a torn last chunk) reads up to its last complete chunk; ``truncated`` then
@@ -56,7 +57,11 @@ class CampaignLog:
     """A campaign log in memory. ``shots`` holds one array per ShotResult field (in shot order)
     plus ``block`` (index of the Block the shot belongs to, -1 if none). ``blocks`` has one
     entry per block index (its first record); ``segments`` every Block record: a block that was
-    interrupted and resumed goes on in a new segment (same index, fresh shot ids)."""
+    interrupted and resumed goes on in a new segment (same index, fresh shot ids).
+    ``readings``: per sensor (``/<device>/reading`` topics), one array per reading field plus
+    ``t_unix_s`` (when it was logged), ``block`` (the block being run, -1 before the first) and
+    ``after_shot_id`` (the last shot logged before it, -1 if none: a per-shot reading follows
+    its shot)."""
 
     path: Path
     run_start: records.RunStart | None
@@ -68,6 +73,7 @@ class CampaignLog:
     events: list[records.Event] = field(default_factory=list)
     errors: list[records.CommandError] = field(default_factory=list)
     transitions: list[records.Transition] = field(default_factory=list)
+    readings: dict[str, Columns] = field(default_factory=dict)
     truncated: bool = False
     truncation_message: str = ""
 
@@ -88,6 +94,8 @@ class CampaignLog:
                 f"TRUNCATED (writer did not finish): recovered {self.n_shots} shots "
                 f"up to the last complete chunk ({self.truncation_message})"
             )
+        for device, columns in self.readings.items():
+            lines.append(f"readings: {device} {columns['t_unix_s'].shape[0]}")
         lines.extend(f"event {e.kind}: {e.message}" for e in self.events)
         return lines
 
@@ -116,6 +124,41 @@ def _columns(rows: list[Any]) -> Columns:
         raise LogError(f"a /shots field has the wrong type: {exc}") from None
 
 
+READING_CONTEXT = ("t_unix_s", "block", "after_shot_id")
+
+
+@dataclass
+class _Readings:
+    """One sensor's reading payloads in file order, with where each one was logged."""
+
+    payloads: list[bytes] = field(default_factory=list)
+    log_time_ns: list[int] = field(default_factory=list)
+    block: list[int] = field(default_factory=list)
+    shot_index: list[int] = field(default_factory=list)  # into the shots, -1: none before
+
+    def columns(self, device: str, shot_id: NDArray[np.int64]) -> Columns:
+        """One array per reading field (dtype as the JSON values), plus READING_CONTEXT."""
+        try:
+            rows = pydantic_core.from_json(b"[" + b",".join(self.payloads) + b"]")
+        except ValueError as exc:
+            raise LogError(f"a /{device}/reading message is not valid JSON: {exc}") from None
+        if not all(isinstance(r, dict) for r in rows):
+            raise LogError(f"a /{device}/reading message is not a JSON object")
+        names = [k for k in rows[0] if k != "schema_version"]
+        if any(set(r) - {"schema_version"} != set(names) for r in rows):
+            raise LogError(f"/{device}/reading: readings with different fields")
+        if set(names) & set(READING_CONTEXT):
+            raise LogError(f"/{device}/reading: a field named like {READING_CONTEXT}")
+        columns = {name: np.array([r[name] for r in rows]) for name in names}
+        index = np.array(self.shot_index, dtype=np.int64)
+        return {
+            **columns,
+            "t_unix_s": np.array(self.log_time_ns, dtype=np.float64) / 1e9,
+            "block": np.array(self.block, dtype=np.int64),
+            "after_shot_id": np.where(index >= 0, shot_id[np.maximum(index, 0)], -1),
+        }
+
+
 def _block_column(shot_id: NDArray[np.int64], blocks: list[records.Block]) -> NDArray[np.int64]:
     out = np.full(shot_id.shape, -1, dtype=np.int64)
     if not blocks:
@@ -139,6 +182,7 @@ _MODELS: dict[str, type[records.Message]] = {
 }
 
 
+_READING = "/reading"  # the end of records.device_topic(device, "reading")
 _MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
 
 
@@ -235,6 +279,7 @@ def read_log(path: Path | str) -> CampaignLog:
     path = Path(path)
     shot_payloads: list[bytes] = []
     lists: dict[str, list[Any]] = {topic: [] for topic in _MODELS}
+    readings: dict[str, _Readings] = {}
     start: records.RunStart | None = None
     stop: records.RunStop | None = None
     truncated, message = False, ""
@@ -242,9 +287,15 @@ def read_log(path: Path | str) -> CampaignLog:
         check_magic(f)
         f.seek(0)
         try:
-            for topic, data, _t_log, _t_pub in iter_log(f):
+            for topic, data, t_log, _t_pub in iter_log(f):
                 if topic == records.SHOTS:
                     shot_payloads.append(data)
+                elif topic.endswith(_READING) and topic.count("/") == 2:
+                    r = readings.setdefault(topic[1 : -len(_READING)], _Readings())
+                    r.payloads.append(data)
+                    r.log_time_ns.append(t_log)
+                    r.block.append(lists[records.BLOCKS][-1].index if lists[records.BLOCKS] else -1)
+                    r.shot_index.append(len(shot_payloads) - 1)
                 elif topic in _MODELS:
                     lists[topic].append(_MODELS[topic].model_validate_json(data))
                 elif topic == records.RUN_START:
@@ -278,6 +329,7 @@ def read_log(path: Path | str) -> CampaignLog:
         events=lists[records.EVENTS],
         errors=lists[records.ERRORS],
         transitions=lists[records.RUN_STATE],
+        readings={d: r.columns(d, shots["shot_id"]) for d, r in readings.items()},
         truncated=truncated,
         truncation_message=message,
     )

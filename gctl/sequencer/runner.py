@@ -253,6 +253,7 @@ class Sequencer:
             applied = ack.detuning_hz
             self.pauses.resumed()
             self._write(records.BLOCKS, self._block_record(index, spec, ack, len(left)))
+            self.commands.read_sensors("block")
             left, lost = self._shots(left, shots)
             if lost:
                 self.pauses.wait_for_rig(lost)
@@ -262,9 +263,8 @@ class Sequencer:
         return BlockData.build(applied, self._logged.shots.get(index, {}), shots)
 
     def _apply(self, spec: schedule.BlockSpec, detuning_hz: float) -> RamanSettings:
-        """Command the block's settings (unless unchanged), then read the per-block sensors."""
+        """Command the block's settings (unless unchanged)."""
         acks = self.commands.ensure_all(schedule.block_settings(self.cfg, spec, detuning_hz))
-        self.commands.read_sensors("block")
         return acks[RAMAN.name]  # type: ignore[return-value]
 
     def _block_record(

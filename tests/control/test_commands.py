@@ -1,5 +1,6 @@
 """DeviceCommands: settings are sent only when they change, everything again after forget(),
-and a refused or unanswered command is logged on /errors before it is raised."""
+a refused or unanswered command is logged on /errors before it is raised, and a shot is checked
+against what was acknowledged."""
 
 from __future__ import annotations
 
@@ -7,8 +8,15 @@ import pytest
 
 from gctl import records
 from gctl.protocol.client import NoReplyError, RequestError
-from gctl.protocol.devices import RAMAN, DeviceSpec
-from gctl.protocol.messages import ErrorReply, Message, RamanSettings
+from gctl.protocol.devices import RAMAN, SOURCE_MASS, DeviceSpec
+from gctl.protocol.messages import (
+    ErrorReply,
+    Message,
+    RamanSettings,
+    ShotResult,
+    ShotTrigger,
+    SourceMassSettings,
+)
 from gctl.sequencer.commands import DeviceCommands
 
 
@@ -72,3 +80,32 @@ def test_failures_logged_then_raised(setup, error: Exception, reply: bool) -> No
     rig.fail = None
     commands.ensure(RAMAN, a)  # not taken as acknowledged: sent again
     assert rig.sent == [a, a]
+
+
+def test_echo_checked_against_the_acknowledgements(setup) -> None:
+    commands, _rig, _log = setup
+    commands.ensure(RAMAN, raman(1e6))
+    commands.ensure(SOURCE_MASS, SourceMassSettings(position="far"))
+    shot = ShotResult(
+        shot_id=1,
+        timestamp_s=1.7e9,
+        p_upper=0.6,
+        p_lower=0.4,
+        n_atoms_upper=1e6,
+        n_atoms_lower=1e6,
+        mass_position="far",
+        detuning_hz=1e6,
+        k_sign=-1,
+        T_s=0.2,
+        bias_current_a=0.0,
+        short_current_a=0.0,
+        pulse_start_after_pi_s=0.0,
+        pulse_duration_s=0.0,
+        pulse_enabled=False,
+    )
+    assert commands.echo_mismatches(shot, ShotTrigger(shot_id=1, k_sign=-1)) == []
+    moved = shot.model_copy(update={"mass_position": "close", "detuning_hz": 2e6})
+    assert commands.echo_mismatches(moved, ShotTrigger(shot_id=1, k_sign=-1)) == [
+        "detuning_hz 2000000.0 but raman.detuning_hz 1000000.0",
+        "mass_position 'close' but source_mass.position 'far'",
+    ]

@@ -15,8 +15,8 @@ from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 
 from gctl import records
-from gctl.logfile import SHOT_COLUMNS, read_log
-from gctl.protocol.messages import RamanSettings, ShotResult
+from gctl.logfile import SHOT_COLUMNS, LogError, read_log
+from gctl.protocol.messages import Message, RamanSettings, ShotResult
 from gctl.recorder import Recorder
 
 
@@ -185,3 +185,44 @@ def test_killed_writer_is_recovered(tmp_path: Path) -> None:
     assert summary is not None and summary.statistics is not None
     assert summary.statistics.message_count == log.n_shots
     assert not read_log(fixed).truncated
+
+
+class Tilt(Message):
+    """A sensor reading of a device this process has not registered."""
+
+    tilt_x_rad: float
+    axis_ok: bool
+
+
+def test_readings_read_back_generically(tmp_path: Path) -> None:
+    path = tmp_path / "log.mcap"
+    tilt = records.device_topic("tiltmeter", "reading")
+    block = records.Block(
+        index=3,
+        kind="measure",
+        position="far",
+        detuning_hz=1e8,
+        k_sign=1,
+        k_reversal=False,
+        pulse_enabled=True,
+        first_shot_id=0,
+        n_shots=3,
+    )
+    with Recorder(path) as rec:
+        rec.write(tilt, Tilt(tilt_x_rad=1e-6, axis_ok=True))
+        rec.write(records.BLOCKS, block)
+        for i in range(3):
+            rec.write(records.SHOTS, shot(i))
+            rec.write(tilt, Tilt(tilt_x_rad=2e-6 * (i + 1), axis_ok=False))
+    readings = read_log(path).readings["tiltmeter"]
+    assert set(readings) == {"tilt_x_rad", "axis_ok", "t_unix_s", "block", "after_shot_id"}
+    assert readings["tilt_x_rad"].tolist() == [1e-6, 2e-6, 4e-6, 6e-6]
+    assert readings["axis_ok"].dtype == bool
+    assert readings["block"].tolist() == [-1, 3, 3, 3]
+    assert readings["after_shot_id"].tolist() == [-1, 0, 1, 2]
+    assert abs(readings["t_unix_s"][0] - time.time()) < 60
+    with Recorder(path) as rec:
+        rec.write(records.SHOTS, shot(0))
+        rec.write_json(tilt, Tilt, b"[1, 2]")
+    with pytest.raises(LogError, match="/tiltmeter/reading message is not a JSON object"):
+        read_log(path)

@@ -1,0 +1,170 @@
+"""The device registry: built-in specs, registration rules, entry points, keys and log topics
+derived from it, and the registry-driven shot echo check."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from gctl import records
+from gctl.protocol import devices, keys
+from gctl.protocol.devices import (
+    COILS,
+    RAMAN,
+    SHOT,
+    SOURCE_MASS,
+    DeviceSpec,
+    Registry,
+    RegistryError,
+    UnknownDeviceError,
+)
+from gctl.protocol.echo import echo_mismatches
+from gctl.protocol.messages import (
+    CoilSettings,
+    Message,
+    RamanSettings,
+    ShotResult,
+    ShotTrigger,
+    SourceMassSettings,
+)
+
+
+class Tilt(Message):
+    tilt_x_rad: float
+    tilt_y_rad: float
+
+
+TILTMETER = DeviceSpec("tiltmeter", Tilt, read_every="shot")
+RAMAN_ACK = RamanSettings(detuning_hz=-16.9e6, k_sign=1, T_s=0.22)
+COILS_ACK = CoilSettings(
+    bias_current_a=0.0099,
+    short_current_a=0.019,
+    pulse_start_after_pi_s=0.0,
+    pulse_duration_s=0.004,
+    pulse_enabled=True,
+)
+SHOT_RESULT = ShotResult(
+    shot_id=7,
+    timestamp_s=1.7e9,
+    p_upper=0.6,
+    p_lower=0.4,
+    n_atoms_upper=1e6,
+    n_atoms_lower=1e6,
+    mass_position="close",
+    detuning_hz=-16.9e6,
+    k_sign=1,
+    T_s=0.22,
+    bias_current_a=0.0099,
+    short_current_a=0.019,
+    pulse_start_after_pi_s=0.0,
+    pulse_duration_s=0.004,
+    pulse_enabled=True,
+)
+HELD: dict[str, Message] = {
+    "raman": RAMAN_ACK,
+    "source_mass": SourceMassSettings(position="close"),
+    "coils": COILS_ACK,
+}
+
+
+def test_builtin_devices() -> None:
+    assert devices.REGISTRY.names()[:4] == ("raman", "source_mass", "coils", "shot")
+    assert [s.kind for s in (RAMAN, SOURCE_MASS, COILS, SHOT)] == [
+        "settings",
+        "settings",
+        "settings",
+        "trigger",
+    ]
+    assert (SOURCE_MASS.timeout_s, SHOT.timeout_s, TILTMETER.kind) == (300.0, 30.0, "sensor")
+    assert (RAMAN.request_leaf, TILTMETER.request_leaf) == ("cmd", "state")
+
+
+def test_registration_rules() -> None:
+    registry = Registry(devices.BUILTIN)
+    assert registry.register(TILTMETER) is TILTMETER
+    assert registry.get("tiltmeter") is TILTMETER
+    assert registry.of_kind("sensor") == (TILTMETER,)
+    with pytest.raises(RegistryError, match="already registered"):
+        registry.register(DeviceSpec("tiltmeter", Tilt, read_every="block"))
+    with pytest.raises(RegistryError, match="one trigger"):
+        registry.register(DeviceSpec("shot2", ShotResult, ShotTrigger))
+    with pytest.raises(RegistryError, match="built in"):
+        registry.unregister("raman")
+    registry.unregister("tiltmeter")
+    with pytest.raises(UnknownDeviceError, match="unknown device 'tiltmeter'; devices: raman"):
+        registry.get("tiltmeter")
+
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"name": "a/b", "readback": Tilt, "read_every": "block"}, "invalid device name"),
+        ({"name": "t", "readback": Tilt}, "read_every is for read-only sensors"),
+        (
+            {
+                "name": "t",
+                "readback": RamanSettings,
+                "settings": RamanSettings,
+                "read_every": "shot",
+            },
+            "read_every",
+        ),
+        ({"name": "t", "readback": Tilt, "read_every": "block", "timeout_s": 0.0}, "timeout_s"),
+        (
+            {
+                "name": "t",
+                "readback": RamanSettings,
+                "settings": RamanSettings,
+                "echo": {"detuning_hz": "laser2_detuning_hz"},
+            },
+            "no such settings/ShotResult field",
+        ),
+    ],
+)
+def test_bad_specs_are_refused(kwargs: dict[str, object], match: str) -> None:
+    with pytest.raises(RegistryError, match=match):
+        DeviceSpec(**kwargs)  # type: ignore[arg-type]
+
+
+def test_entry_points_are_loaded_on_first_use(monkeypatch: pytest.MonkeyPatch) -> None:
+    found = [SimpleNamespace(name="tilt", value="lab:TILTMETER", load=lambda: TILTMETER)]
+    monkeypatch.setattr(
+        devices, "entry_points", lambda group: found if group == "gctl.devices" else []
+    )
+    assert Registry(devices.BUILTIN).names()[-1] == "tiltmeter"
+
+    def broken() -> object:
+        raise ImportError("no module named lab")
+
+    found[0] = SimpleNamespace(name="tilt", value="lab:TILTMETER", load=broken)
+    with pytest.raises(RegistryError, match=r"entry point tilt \(lab:TILTMETER\): no module"):
+        Registry(devices.BUILTIN).names()
+
+
+def test_keys_and_topics_follow_the_registry() -> None:
+    with pytest.raises(UnknownDeviceError, match="unknown device 'tiltmeter'"):
+        keys.state_key("sim", "tiltmeter")
+    assert records.topic_model("/tiltmeter/reading") is None
+    devices.register(TILTMETER)
+    try:
+        assert keys.state_key("sim", "tiltmeter") == "gctl/sim/tiltmeter/state"
+        assert records.topic_model("/tiltmeter/reading") is Tilt
+        assert records.topic_model("/raman/cmd") is RamanSettings
+        assert records.topic_model("/shot/cmd") is None  # shots are logged on /shots
+    finally:
+        devices.unregister("tiltmeter")
+
+
+def test_echo_check_names_every_mismatch() -> None:
+    assert echo_mismatches(SHOT_RESULT, HELD) == []
+    wrong = SHOT_RESULT.model_copy(update={"mass_position": "far", "short_current_a": 0.02})
+    assert echo_mismatches(wrong, HELD) == [
+        "mass_position 'far' but source_mass.position 'close'",
+        "short_current_a 0.02 but coils.short_current_a 0.019",
+    ]
+    # The trigger's k_sign overrides the Raman direction for its shot; None keeps it.
+    assert echo_mismatches(SHOT_RESULT, HELD, ShotTrigger(shot_id=7)) == []
+    assert echo_mismatches(SHOT_RESULT, HELD, ShotTrigger(shot_id=7, k_sign=-1)) == [
+        "k_sign 1 but shot.k_sign -1"
+    ]
