@@ -1,12 +1,13 @@
 """Bad messages, fuzzed with hypothesis: random bytes, wrong schema versions, missing and extra
 fields, wrong types, NaN, infinities, huge numbers and replayed shot ids are refused with an
 error reply by a real backend process (which logs the refusal) and the node keeps serving; every
-decoder refuses them with a ValidationError (protocol messages, log records) or a clear LogError
-(log files). Default: a few hundred cases; the slow variant over 10^4."""
+decoder (protocol messages, log records) accepts and round-trips its valid messages, refuses every
+mutation of them with a ValidationError, and on arbitrary bytes raises nothing else (what it
+accepts round-trips); log files are refused with a clear LogError. Default: a few hundred cases;
+the slow variant over 10^4."""
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import time
@@ -49,8 +50,6 @@ VALID: dict[str, dict[str, Any]] = {
     },
     "shot": {"schema_version": 1, "shot_id": 0, "k_sign": None},
 }
-# Fields without a default (dropping one makes the message invalid).
-REQUIRED = {d: [k for k in v if k not in ("schema_version", "k_sign")] for d, v in VALID.items()}
 BAD_VALUES = [
     math.nan,
     math.inf,
@@ -70,10 +69,11 @@ BAD_VALUES = [
 ]
 
 
-def _mutations(device: str) -> st.SearchStrategy[bytes]:
-    """Payloads that no device may accept (each strategy breaks the message one way)."""
-    base = VALID[device]
+def _mutations(model: type[Message]) -> st.SearchStrategy[bytes]:
+    """Payloads ``model`` must refuse: its valid example broken one way each."""
+    base = EXAMPLES[model]
     fields = [k for k in base if k != "schema_version"]
+    required = [k for k in fields if model.model_fields[k].is_required()]
 
     def dump(d: dict[str, Any]) -> bytes:
         return json.dumps(d).encode()  # NaN and Infinity are written as the bare tokens
@@ -84,30 +84,49 @@ def _mutations(device: str) -> st.SearchStrategy[bytes]:
     def bad_value(k: str, v: Any) -> bytes | None:
         msg = {**base, k: v}
         try:
-            MODELS[device].model_validate(msg)  # still a valid message (then not a case)?
+            model.model_validate(msg)  # still a valid message (then not a case)?
         except ValidationError:
             return dump(msg)
         return None
 
-    return st.one_of(
-        st.binary(max_size=200),
-        st.text(max_size=100).map(str.encode),
+    cases = [
         st.integers().filter(lambda v: v != 1).map(lambda v: with_field("schema_version", v)),
-        st.sampled_from(REQUIRED[device]).map(
-            lambda k: dump({f: v for f, v in base.items() if f != k})
-        ),
         st.text(min_size=1, max_size=20)
         .filter(lambda k: k not in base)
         .map(lambda k: with_field(k, 0)),
-        st.tuples(st.sampled_from(fields), st.sampled_from(BAD_VALUES))
-        .map(lambda kv: bad_value(*kv))
-        .filter(lambda b: b is not None),
+    ]
+    if fields:
+        cases.append(
+            st.tuples(st.sampled_from(fields), st.sampled_from(BAD_VALUES))
+            .map(lambda kv: bad_value(*kv))
+            .filter(lambda b: b is not None)
+        )
+    if required:
+        cases.append(
+            st.sampled_from(required).map(lambda k: dump({f: v for f, v in base.items() if f != k}))
+        )
+    return st.one_of(*cases)  # type: ignore[return-value]
+
+
+def _junk() -> st.SearchStrategy[bytes]:
+    """Arbitrary payloads (random bytes, text, JSON): a decoder may accept only valid ones."""
+    return st.one_of(
+        st.binary(max_size=300),
+        st.text(max_size=100).map(str.encode),
         st.recursive(
             st.none() | st.booleans() | st.floats() | st.text(max_size=10),
             lambda inner: st.lists(inner, max_size=4) | st.dictionaries(st.text(max_size=8), inner),
             max_leaves=10,
         ).map(lambda v: json.dumps(v).encode()),
-    ).filter(lambda b: b is not None)  # type: ignore[return-value]
+    )
+
+
+def _valid(model: type[Message]) -> st.SearchStrategy[bytes]:
+    """``model``'s example as JSON, its keys in any order, compact or indented."""
+    items = list(EXAMPLES[model].items())
+    return st.tuples(st.permutations(items), st.sampled_from([None, 0, 2])).map(
+        lambda p: json.dumps(dict(p[0]), indent=p[1]).encode()
+    )
 
 
 MODELS: dict[str, type[Message]] = {
@@ -115,6 +134,92 @@ MODELS: dict[str, type[Message]] = {
     "source_mass": SourceMassSettings,
     "coils": CoilSettings,
     "shot": ShotTrigger,
+}
+ERROR = {"schema_version": 1, "code": "limit", "message": "too far", "limit": "raman.detuning_hz"}
+# A valid message of every decoder, every field given (it must round-trip unchanged).
+EXAMPLES: dict[type[Message], dict[str, Any]] = {
+    **{MODELS[d]: v for d, v in VALID.items()},
+    ShotResult: {
+        "schema_version": 1,
+        "shot_id": 12,
+        "timestamp_s": 1.7e9,
+        "p_upper": 0.61,
+        "p_lower": 0.42,
+        "n_atoms_upper": 1.0e6,
+        "n_atoms_lower": 0.98e6,
+        "mass_position": "close",
+        "detuning_hz": -1.69e7,
+        "k_sign": -1,
+        "T_s": 0.22,
+        "bias_current_a": 0.0099,
+        "short_current_a": 0.019,
+        "pulse_start_after_pi_s": 0.0,
+        "pulse_duration_s": 0.004,
+        "pulse_enabled": True,
+    },
+    ErrorReply: ERROR,
+    Empty: {"schema_version": 1},
+    records.RunStart: {
+        "schema_version": 1,
+        "campaign": "c",
+        "rig": "sim",
+        "endpoint": "tcp/127.0.0.1:7447",
+        "plan_toml": "name = 'c'",
+        "plan": {"name": "c", "window": 32},
+        "apparatus": {"name": "config1"},
+        "seeds": {"backend": 1, "model": None},
+        "versions": {"gctl": "0.1.0"},
+        "git_revision": None,
+        "argv": ["gctl", "campaign", "run"],
+        "started_unix_s": 1.7e9,
+    },
+    records.RunStop: {
+        "schema_version": 1,
+        "status": "fault",
+        "message": "m",
+        "n_shots": 3,
+        "stopped_unix_s": 1.7e9,
+    },
+    records.Block: {
+        "schema_version": 1,
+        "index": 2,
+        "kind": "measure",
+        "position": "far",
+        "detuning_hz": 5.3e7,
+        "k_sign": 1,
+        "k_reversal": True,
+        "pulse_enabled": False,
+        "first_shot_id": 100,
+        "n_shots": 40,
+    },
+    records.ScanFit: {
+        "schema_version": 1,
+        "position": "close",
+        "k_sign": 1,
+        "detunings_hz": [-1.0e6, 0.0, 1.0e6],
+        "phases_rad": [0.1, 0.0, -0.1],
+        "phase_std_rad": [0.01, 0.01, 0.01],
+        "phi_b_model_rad": 0.02,
+        "slope_rad_per_hz": -1e-7,
+        "delta_nu0_hz": -1.69e7,
+        "delta_nu0_std_hz": 120.0,
+        "model_delta_nu0_hz": -1.7e7,
+    },
+    records.Event: {"schema_version": 1, "kind": "pause", "message": "m", "t_unix_s": 1.0},
+    records.Transition: {
+        "schema_version": 1,
+        "old": "running",
+        "new": "paused",
+        "reason": "r",
+        "t_unix_s": 1.0,
+    },
+    records.CommandError: {
+        "schema_version": 1,
+        "device": "raman",
+        "request": "{}",
+        "error": ERROR,
+        "message": "m",
+    },
 }
 
 
@@ -168,7 +273,11 @@ def _fuzz_node(rig: tuple[Rig, Path], n: int) -> None:
         suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
         database=None,
     )
-    @given(st.sampled_from(list(MODELS)).flatmap(lambda d: st.tuples(st.just(d), _mutations(d))))
+    @given(
+        st.sampled_from(list(MODELS)).flatmap(
+            lambda d: st.tuples(st.just(d), _mutations(MODELS[d]) | _junk())
+        )
+    )
     def one(case: tuple[str, bytes]) -> None:
         device, payload = case
         error = r.refused(cmd_key("sim", device), payload)
@@ -203,32 +312,48 @@ def test_fuzz_node_long(rig: tuple[Rig, Path]) -> None:
     _fuzz_node(rig, 10_000)
 
 
-DECODERS: list[type[Message]] = [
-    *MODELS.values(),
-    ShotResult,
-    ErrorReply,
-    Empty,
-    records.RunStart,
-    records.RunStop,
-    records.Block,
-    records.ScanFit,
-    records.Event,
-    records.Transition,
-    records.CommandError,
-]
+DECODERS = list(EXAMPLES)
+
+
+def _cases(model: type[Message]) -> st.SearchStrategy[tuple[str, bytes]]:
+    return st.one_of(
+        _valid(model).map(lambda b: ("valid", b)),
+        _mutations(model).map(lambda b: ("invalid", b)),
+        _junk().map(lambda b: ("junk", b)),
+    )
 
 
 def _fuzz_decoders(n: int) -> None:
+    """Valid messages decode and round-trip, mutations are refused with a ValidationError, and
+    junk raises nothing else (and round-trips when accepted)."""
+    seen: set[tuple[type[Message], str]] = set()
+
     @settings(max_examples=n, deadline=None, database=None)
-    @given(
-        st.sampled_from(DECODERS),
-        st.one_of(st.binary(max_size=300), *(_mutations(d) for d in MODELS)),
-    )
-    def one(model: type[Message], payload: bytes) -> None:
-        with contextlib.suppress(ValidationError):  # the one way to refuse
-            model.model_validate_json(payload)
+    @given(st.sampled_from(DECODERS).flatmap(lambda m: st.tuples(st.just(m), _cases(m))))
+    def one(case: tuple[type[Message], tuple[str, bytes]]) -> None:
+        model, (kind, payload) = case
+        seen.add((model, kind))
+        if kind == "invalid":
+            with pytest.raises(ValidationError):
+                model.model_validate_json(payload)
+            return
+        try:
+            decoded = model.model_validate_json(payload)
+        except ValidationError:
+            assert kind == "junk", f"{model.__name__} refused a valid message: {payload!r}"
+            return
+        assert model.model_validate_json(decoded.model_dump_json()) == decoded
+        if kind == "valid":
+            assert decoded.model_dump(mode="json") == EXAMPLES[model]
 
     one()
+    assert {kind for _, kind in seen} == {"valid", "invalid", "junk"}
+
+
+@pytest.mark.parametrize("model", DECODERS, ids=lambda m: m.__name__)
+def test_every_decoder_accepts_its_valid_message(model: type[Message]) -> None:
+    decoded = model.model_validate_json(json.dumps(EXAMPLES[model]))
+    assert decoded.model_dump(mode="json") == EXAMPLES[model]
 
 
 def test_fuzz_decoders() -> None:
