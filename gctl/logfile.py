@@ -297,11 +297,11 @@ def read_log(path: Path | str) -> CampaignLog:
                     r.block.append(lists[records.BLOCKS][-1].index if lists[records.BLOCKS] else -1)
                     r.shot_index.append(len(shot_payloads) - 1)
                 elif topic in _MODELS:
-                    lists[topic].append(_MODELS[topic].model_validate_json(data))
+                    lists[topic].append(records.decode(_MODELS[topic], data))
                 elif topic == records.RUN_START:
-                    start = records.RunStart.model_validate_json(data)
+                    start = records.decode(records.RunStart, data)
                 elif topic == records.RUN_STOP:
-                    stop = records.RunStop.model_validate_json(data)
+                    stop = records.decode(records.RunStop, data)
         except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
             truncated, message = True, f"{type(exc).__name__}: {exc}"
     if start is None and not shot_payloads:

@@ -6,16 +6,22 @@ Topics: /run/start, /run/state (run state transitions), /run/stop, /shots (ShotR
 /<device>/cmd (the command sent), /<device>/ack (the settings applied, from the reply),
 /<device>/state (the device's own state publication), /<device>/reading (a read-only sensor's
 reading, taken by the sequencer).
+
+A record whose fields change gets the next ``schema_version``; ``decode`` reads every earlier
+version, upgraded (``UPGRADES``), so old logs stay readable: RunStart 1 (before the device
+registry) is read as 2 with the four built-in devices.
 """
 
 from __future__ import annotations
 
+import json
+from collections.abc import Callable
 from typing import Any, Literal, get_args
 
 from pydantic import Field
 
-from gctl.protocol.devices import REGISTRY
-from gctl.protocol.messages import ErrorReply, Finite, KSign, Message
+from gctl.protocol.devices import BUILTIN, REGISTRY, DeviceSpec, Kind, ReadEvery
+from gctl.protocol.messages import ErrorReply, Finite, KSign, M, Message
 
 RUN_START = "/run/start"
 RUN_STOP = "/run/stop"
@@ -34,8 +40,45 @@ def device_topic(device: str, kind: DeviceTopic) -> str:
     return f"/{device}/{kind}"
 
 
+class DeviceInfo(Message):
+    """A registered device as the log records it (gctl.protocol.devices.DeviceSpec)."""
+
+    name: str
+    kind: Kind
+    settings: str | None = Field(description="settings model; None: a read-only sensor")
+    readback: str = Field(description="model of its acknowledgements, states or readings")
+    limits: str | None
+    timeout_s: Finite
+    echo: dict[str, str] = Field(description="settings field -> ShotResult field")
+    read_every: ReadEvery | None
+
+    @classmethod
+    def of(cls, spec: DeviceSpec[Any, Any, Any]) -> DeviceInfo:
+        def name(model: type[Message] | None) -> str | None:
+            return model.__name__ if model is not None else None
+
+        return cls(
+            name=spec.name,
+            kind=spec.kind,
+            settings=name(spec.settings),
+            readback=spec.readback.__name__,
+            limits=name(spec.limits),
+            timeout_s=spec.timeout_s,
+            echo=dict(spec.echo),
+            read_every=spec.read_every,
+        )
+
+
+def registered_devices() -> list[DeviceInfo]:
+    """Every device registered now."""
+    return [DeviceInfo.of(spec) for spec in REGISTRY]
+
+
 class RunStart(Message):
-    """Everything needed to reproduce and analyse the run (first message of the log)."""
+    """Everything needed to reproduce and analyse the run (first message of the log).
+    Version 2 added ``devices``."""
+
+    schema_version: Literal[2] = 2  # type: ignore[assignment]
 
     campaign: str
     rig: str
@@ -48,6 +91,9 @@ class RunStart(Message):
     git_revision: str | None
     argv: list[str]
     started_unix_s: Finite
+    devices: list[DeviceInfo] = Field(
+        default_factory=registered_devices, description="the devices registered at the start"
+    )
 
 
 RunStatus = Literal["completed", "interrupted", "fault"]
@@ -115,6 +161,32 @@ class CommandError(Message):
     request: str = Field(description="the command as sent (JSON)")
     error: ErrorReply | None = Field(description="the device's error reply; None: no reply")
     message: str
+
+
+def _run_start_v1(record: dict[str, Any]) -> dict[str, Any]:
+    """RunStart 1 -> 2: a rig before the registry had the four built-in devices."""
+    devices = [DeviceInfo.of(spec).model_dump(mode="json") for spec in BUILTIN]
+    return {**record, "schema_version": 2, "devices": devices}
+
+
+Upgrade = Callable[[dict[str, Any]], dict[str, Any]]
+UPGRADES: dict[type[Message], dict[int, Upgrade]] = {RunStart: {1: _run_start_v1}}
+
+
+def decode(model: type[M], data: bytes) -> M:
+    """A logged ``model`` record of any version it had (an older one upgraded step by step);
+    ValidationError if it is not one."""
+    upgrades = UPGRADES.get(model)
+    if upgrades:
+        try:
+            record = json.loads(data)
+        except ValueError:
+            record = None  # refused below, as a ValidationError
+        if isinstance(record, dict) and record.get("schema_version") in upgrades:
+            while record.get("schema_version") in upgrades:
+                record = upgrades[record["schema_version"]](record)
+            data = json.dumps(record).encode()
+    return model.model_validate_json(data)
 
 
 def topic_model(topic: str) -> type[Message] | None:

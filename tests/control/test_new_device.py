@@ -109,6 +109,8 @@ def test_a_new_sensor_is_read_logged_and_checked(
     spec, driver = thermometer
     run_campaign(endpoint, tmp_path / "thermo.mcap")
     log = read_log(tmp_path / "thermo.mcap")
+    assert log.run_start is not None
+    assert [d.read_every for d in log.run_start.devices if d.name == spec.name] == [spec.read_every]
     readings = log.readings[spec.name]
     temperature_K = readings["temperature_K"]
     assert temperature_K.dtype == np.float64 and np.all(np.diff(temperature_K) > 0)

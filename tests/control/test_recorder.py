@@ -13,9 +13,10 @@ from pathlib import Path
 import pytest
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from pydantic import ValidationError
 
 from gctl import records
-from gctl.logfile import SHOT_COLUMNS, LogError, read_log
+from gctl.logfile import SHOT_COLUMNS, LogError, iter_log, read_log
 from gctl.protocol.messages import Message, RamanSettings, ShotResult
 from gctl.recorder import Recorder
 
@@ -226,3 +227,25 @@ def test_readings_read_back_generically(tmp_path: Path) -> None:
         rec.write_json(tilt, Tilt, b"[1, 2]")
     with pytest.raises(LogError, match="/tiltmeter/reading message is not a JSON object"):
         read_log(path)
+
+
+def test_old_run_start_records_are_read(tmp_path: Path) -> None:
+    """RunStart 1 (logs from before the device registry) reads as 2 with the built-in devices;
+    a version from the future is not read."""
+    path = tmp_path / "v1.mcap"
+    write_example(path, 4)
+    v1 = path.with_name("old.mcap")
+    with path.open("rb") as f, Recorder(v1) as rec:
+        for topic, data, log_time, publish_time in iter_log(f):
+            if topic == records.RUN_START:
+                record = json.loads(data)
+                del record["devices"]
+                data = json.dumps({**record, "schema_version": 1}).encode()
+            rec.write_json(topic, records.RunStart, data, publish_time, log_time)
+    start = read_log(v1).run_start
+    assert start is not None and start.schema_version == 2
+    assert [d.name for d in start.devices] == ["raman", "source_mass", "coils", "shot"]
+    assert start.devices[1].echo == {"position": "mass_position"}
+    assert read_log(path).run_start == start  # written now, with the same (built-in) devices
+    with pytest.raises(ValidationError, match="schema_version"):
+        records.decode(records.RunStart, json.dumps({**record, "schema_version": 3}).encode())

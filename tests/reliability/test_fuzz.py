@@ -90,7 +90,9 @@ def _mutations(model: type[Message]) -> st.SearchStrategy[bytes]:
         return None
 
     cases = [
-        st.integers().filter(lambda v: v != 1).map(lambda v: with_field("schema_version", v)),
+        st.integers()
+        .filter(lambda v: v != base["schema_version"])
+        .map(lambda v: with_field("schema_version", v)),
         st.text(min_size=1, max_size=20)
         .filter(lambda k: k not in base)
         .map(lambda k: with_field(k, 0)),
@@ -136,6 +138,17 @@ MODELS: dict[str, type[Message]] = {
     "shot": ShotTrigger,
 }
 ERROR = {"schema_version": 1, "code": "limit", "message": "too far", "limit": "raman.detuning_hz"}
+DEVICE = {
+    "schema_version": 1,
+    "name": "thermometer",
+    "kind": "sensor",
+    "settings": None,
+    "readback": "Temperature",
+    "limits": None,
+    "timeout_s": 2.0,
+    "echo": {},
+    "read_every": "block",
+}
 # A valid message of every decoder, every field given (it must round-trip unchanged).
 EXAMPLES: dict[type[Message], dict[str, Any]] = {
     **{MODELS[d]: v for d, v in VALID.items()},
@@ -160,7 +173,7 @@ EXAMPLES: dict[type[Message], dict[str, Any]] = {
     ErrorReply: ERROR,
     Empty: {"schema_version": 1},
     records.RunStart: {
-        "schema_version": 1,
+        "schema_version": 2,
         "campaign": "c",
         "rig": "sim",
         "endpoint": "tcp/127.0.0.1:7447",
@@ -172,7 +185,9 @@ EXAMPLES: dict[type[Message], dict[str, Any]] = {
         "git_revision": None,
         "argv": ["gctl", "campaign", "run"],
         "started_unix_s": 1.7e9,
+        "devices": [DEVICE],
     },
+    records.DeviceInfo: DEVICE,
     records.RunStop: {
         "schema_version": 1,
         "status": "fault",
