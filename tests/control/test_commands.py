@@ -5,6 +5,7 @@ against what was acknowledged."""
 from __future__ import annotations
 
 import pytest
+from test_protocol import SHOT
 
 from gctl import records
 from gctl.protocol.client import NoReplyError, RequestError
@@ -13,7 +14,6 @@ from gctl.protocol.messages import (
     ErrorReply,
     Message,
     RamanSettings,
-    ShotResult,
     ShotTrigger,
     SourceMassSettings,
 )
@@ -84,28 +84,11 @@ def test_failures_logged_then_raised(setup, error: Exception, reply: bool) -> No
 
 def test_echo_checked_against_the_acknowledgements(setup) -> None:
     commands, _rig, _log = setup
-    commands.ensure(RAMAN, raman(1e6))
-    commands.ensure(SOURCE_MASS, SourceMassSettings(position="far"))
-    shot = ShotResult(
-        shot_id=1,
-        timestamp_s=1.7e9,
-        p_upper=0.6,
-        p_lower=0.4,
-        n_atoms_upper=1e6,
-        n_atoms_lower=1e6,
-        mass_position="far",
-        detuning_hz=1e6,
-        k_sign=-1,
-        T_s=0.2,
-        bias_current_a=0.0,
-        short_current_a=0.0,
-        pulse_start_after_pi_s=0.0,
-        pulse_duration_s=0.0,
-        pulse_enabled=False,
-    )
-    assert commands.echo_mismatches(shot, ShotTrigger(shot_id=1, k_sign=-1)) == []
-    moved = shot.model_copy(update={"mass_position": "close", "detuning_hz": 2e6})
-    assert commands.echo_mismatches(moved, ShotTrigger(shot_id=1, k_sign=-1)) == [
-        "detuning_hz 2000000.0 but raman.detuning_hz 1000000.0",
-        "mass_position 'close' but source_mass.position 'far'",
+    commands.ensure(RAMAN, RamanSettings(detuning_hz=1.2e8, k_sign=-1, T_s=0.22))
+    commands.ensure(SOURCE_MASS, SourceMassSettings(position="close"))
+    assert commands.echo_mismatches(SHOT, ShotTrigger(shot_id=3, k_sign=-1)) == []
+    moved = SHOT.model_copy(update={"mass_position": "far", "detuning_hz": 2e6})
+    assert commands.echo_mismatches(moved, ShotTrigger(shot_id=3)) == [
+        "detuning_hz 2000000.0 but raman.detuning_hz 120000000.0",
+        "mass_position 'far' but source_mass.position 'close'",
     ]

@@ -41,6 +41,21 @@ def shot(i: int) -> ShotResult:
     )
 
 
+def block(index: int, n_shots: int) -> records.Block:
+    """A measurement block from shot 0."""
+    return records.Block(
+        index=index,
+        kind="measure",
+        position="far",
+        detuning_hz=1e8,
+        k_sign=1,
+        k_reversal=False,
+        pulse_enabled=True,
+        first_shot_id=0,
+        n_shots=n_shots,
+    )
+
+
 def write_example(path: Path, n: int) -> None:
     with Recorder(path) as rec:
         rec.write(
@@ -62,18 +77,7 @@ def write_example(path: Path, n: int) -> None:
         raman = RamanSettings(detuning_hz=1e8, k_sign=1, T_s=0.22)
         rec.write(records.device_topic("raman", "cmd"), raman)
         rec.write(records.device_topic("raman", "ack"), raman)
-        block = records.Block(
-            index=0,
-            kind="measure",
-            position="far",
-            detuning_hz=1e8,
-            k_sign=1,
-            k_reversal=False,
-            pulse_enabled=True,
-            first_shot_id=0,
-            n_shots=n // 2,
-        )
-        rec.write(records.BLOCKS, block)
+        rec.write(records.BLOCKS, block(0, n // 2))
         for i in range(n):
             rec.write(records.SHOTS, shot(i), publish_time_ns=int(shot(i).timestamp_s * 1e9))
         rec.write(records.EVENTS, records.Event(kind="info", message="done", t_unix_s=2.0))
@@ -198,20 +202,9 @@ class Tilt(Message):
 def test_readings_read_back_generically(tmp_path: Path) -> None:
     path = tmp_path / "log.mcap"
     tilt = records.device_topic("tiltmeter", "reading")
-    block = records.Block(
-        index=3,
-        kind="measure",
-        position="far",
-        detuning_hz=1e8,
-        k_sign=1,
-        k_reversal=False,
-        pulse_enabled=True,
-        first_shot_id=0,
-        n_shots=3,
-    )
     with Recorder(path) as rec:
         rec.write(tilt, Tilt(tilt_x_rad=1e-6, axis_ok=True))
-        rec.write(records.BLOCKS, block)
+        rec.write(records.BLOCKS, block(3, 3))
         for i in range(3):
             rec.write(records.SHOTS, shot(i))
             rec.write(tilt, Tilt(tilt_x_rad=2e-6 * (i + 1), axis_ok=False))

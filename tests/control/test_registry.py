@@ -6,6 +6,8 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import pytest
+from test_backend import COILS as COILS_SETTINGS
+from test_protocol import SHOT as SHOT_RESULT
 
 from gctl import records
 from gctl.protocol import devices, keys
@@ -21,7 +23,6 @@ from gctl.protocol.devices import (
 )
 from gctl.protocol.echo import echo_mismatches
 from gctl.protocol.messages import (
-    CoilSettings,
     Message,
     RamanSettings,
     ShotResult,
@@ -36,35 +37,11 @@ class Tilt(Message):
 
 
 TILTMETER = DeviceSpec("tiltmeter", Tilt, read_every="shot")
-RAMAN_ACK = RamanSettings(detuning_hz=-16.9e6, k_sign=1, T_s=0.22)
-COILS_ACK = CoilSettings(
-    bias_current_a=0.0099,
-    short_current_a=0.019,
-    pulse_start_after_pi_s=0.0,
-    pulse_duration_s=0.004,
-    pulse_enabled=True,
-)
-SHOT_RESULT = ShotResult(
-    shot_id=7,
-    timestamp_s=1.7e9,
-    p_upper=0.6,
-    p_lower=0.4,
-    n_atoms_upper=1e6,
-    n_atoms_lower=1e6,
-    mass_position="close",
-    detuning_hz=-16.9e6,
-    k_sign=1,
-    T_s=0.22,
-    bias_current_a=0.0099,
-    short_current_a=0.019,
-    pulse_start_after_pi_s=0.0,
-    pulse_duration_s=0.004,
-    pulse_enabled=True,
-)
+RAMAN_ACK = RamanSettings(detuning_hz=1.2e8, k_sign=-1, T_s=0.22)
 HELD: dict[str, Message] = {
     "raman": RAMAN_ACK,
     "source_mass": SourceMassSettings(position="close"),
-    "coils": COILS_ACK,
+    "coils": COILS_SETTINGS,
 }
 
 
@@ -164,7 +141,7 @@ def test_echo_check_names_every_mismatch() -> None:
         "short_current_a 0.02 but coils.short_current_a 0.019",
     ]
     # The trigger's k_sign overrides the Raman direction for its shot; None keeps it.
-    assert echo_mismatches(SHOT_RESULT, HELD, ShotTrigger(shot_id=7)) == []
-    assert echo_mismatches(SHOT_RESULT, HELD, ShotTrigger(shot_id=7, k_sign=-1)) == [
-        "k_sign 1 but shot.k_sign -1"
+    assert echo_mismatches(SHOT_RESULT, HELD, ShotTrigger(shot_id=3)) == []
+    assert echo_mismatches(SHOT_RESULT, HELD, ShotTrigger(shot_id=3, k_sign=1)) == [
+        "k_sign -1 but shot.k_sign 1"
     ]
