@@ -1,4 +1,5 @@
-"""The gctl wire protocol: Zenoh key space, JSON messages, sessions, device servers and clients.
+"""The gctl wire protocol: the device registry, Zenoh key space, JSON messages, sessions, device
+servers and clients.
 
 Imports neither the simulator nor the analysis: a real lab driver needs only this package (and
 ``gctl.limits``). docs/protocol.md describes every key and message.
