@@ -36,11 +36,6 @@ log = logging.getLogger(__name__)
 LEASE_MS = 2000  # a hung node loses its liveliness token after this (NOTES-zenoh-mcap.md)
 
 
-def settings_types() -> dict[str, type[Message]]:
-    """The settings model of every registered settings device, by name."""
-    return {s.name: s.settings for s in REGISTRY.of_kind("settings")}  # type: ignore[misc]
-
-
 class Limits(Protocol):
     """A device's limits model (gctl.limits): ``check`` raises LimitError naming the limit."""
 

@@ -170,14 +170,15 @@ class Registry:
 
     def get(self, name: str) -> DeviceSpec[Any, Any, Any]:
         """The spec of ``name``; UnknownDeviceError lists the registered ones."""
-        spec = self._all().get(name)
+        spec = self.find(name)
         if spec is None:
             known = ", ".join(self._all())
             raise UnknownDeviceError(f"unknown device {name!r}; devices: {known}")
         return spec
 
     def find(self, name: str) -> DeviceSpec[Any, Any, Any] | None:
-        return self._all().get(name)
+        self._load_once()
+        return self._specs.get(name)  # one dict read: atomic, no copy (called per shot)
 
     def names(self) -> tuple[str, ...]:
         return tuple(self._all())
@@ -189,11 +190,14 @@ class Registry:
         return iter(tuple(self._all().values()))
 
     def _all(self) -> dict[str, DeviceSpec[Any, Any, Any]]:
+        self._load_once()
+        with self._lock:
+            return dict(self._specs)
+
+    def _load_once(self) -> None:
         if not self._entry_points_loaded:
             self._entry_points_loaded = True
             self.load_entry_points()
-        with self._lock:
-            return dict(self._specs)
 
     def load_entry_points(self) -> None:
         """Register the specs of the ``gctl.devices`` entry points (done on first use)."""
@@ -210,4 +214,3 @@ class Registry:
 REGISTRY = Registry(BUILTIN)
 register = REGISTRY.register
 unregister = REGISTRY.unregister
-get = REGISTRY.get
