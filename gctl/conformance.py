@@ -26,6 +26,7 @@ import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import partial
 from typing import Any, Literal, get_args, get_origin
 
 import zenoh
@@ -132,7 +133,7 @@ class _Checker(_Base):
         self.check("repeated shot id refused", "should", self.repeated_id)
         for spec in self.rig.devices:
             if spec.kind == "sensor":
-                self.check(f"{spec.name} reading validates", "must", lambda s=spec: self.read(s))
+                self.check(f"{spec.name} reading validates", "must", partial(self.read, spec))
         return self.results
 
     def served(self) -> str:
@@ -169,7 +170,7 @@ class _Checker(_Base):
 
     def invalid(self) -> str:
         try:
-            self.rig.command(RAMAN, SourceMassSettings(position="close"))  # type: ignore[arg-type]
+            self.rig.command(RAMAN, SourceMassSettings(position="close"))  # type: ignore[misc]
         except RequestError as exc:
             assert exc.error.code == "invalid", f"code {exc.error.code!r}, expected 'invalid'"
             return exc.error.message
@@ -278,6 +279,11 @@ class _DeviceChecker(_Base):
         self.check("out-of-limit settings refused, limit named", "must", self.refusals)
         return self.results
 
+    @property
+    def settings(self) -> type[Message]:
+        assert self.spec.settings is not None, f"{self.device} takes no settings"
+        return self.spec.settings
+
     def served(self) -> str:
         self.rig.wait_ready([self.spec], timeout_s=self.ready_timeout_s)
         return request_key(self.rig_name, self.spec)
@@ -316,12 +322,12 @@ class _DeviceChecker(_Base):
 
     def _ranges(self) -> dict[str, Range]:
         """The settings fields limited by a Range of the same name."""
-        fields = self.spec.settings.model_fields
+        fields = self.settings.model_fields
         return {k: v for k, v in self.lim if isinstance(v, Range) and k in fields}
 
     def _choices(self) -> dict[str, list[Any]]:
         """Settings fields whose allowed values are a list limit named in the plural."""
-        fields = self.spec.settings.model_fields
+        fields = self.settings.model_fields
         return {
             k: getattr(self.lim, k + "s")
             for k in fields
@@ -335,7 +341,7 @@ class _DeviceChecker(_Base):
             self.lim = self.rig.limits(self.spec)
         ranges, choices = self._ranges(), self._choices()
         values: dict[str, Any] = {}
-        for i, (name, info) in enumerate(self.spec.settings.model_fields.items()):
+        for i, (name, info) in enumerate(self.settings.model_fields.items()):
             if name in ranges:
                 values[name] = _inside(ranges[name], 0.3 + 0.3 * (i % 2))
             elif name in choices:
@@ -346,7 +352,7 @@ class _DeviceChecker(_Base):
                 values[name] = get_args(info.annotation)[-1]
             elif info.is_required():
                 raise AssertionError(f"{self.device}.{name}: no limit to choose a value from")
-        return self.spec.settings.model_validate(values)
+        return self.settings.model_validate(values)
 
     def acknowledges(self) -> str:
         want = self._request()
@@ -411,7 +417,7 @@ class _DeviceChecker(_Base):
         r = self._shot()
         mismatches = echo_mismatches(r, held)
         assert not mismatches, "; ".join(mismatches)
-        self.raman_k = held[RAMAN.name].k_sign  # type: ignore[attr-defined]
+        self.raman_k = held[RAMAN.name].k_sign
         return f"p_upper {r.p_upper:.4f}, p_lower {r.p_lower:.4f}"
 
     def k_override(self) -> str:

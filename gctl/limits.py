@@ -7,6 +7,8 @@ validate a whole plan before it starts. A refusal names the limit, e.g. ``raman.
 
 from __future__ import annotations
 
+from typing import Any, Protocol
+
 from pydantic import Field, model_validator
 
 from gctl.errors import UserError
@@ -25,6 +27,15 @@ class LimitError(UserError, ValueError):
     def __init__(self, limit: str, message: str) -> None:
         super().__init__(f"{limit}: {message}")
         self.limit = limit
+
+
+class Limits(Protocol):
+    """What a device's limits model does: ``check`` raises LimitError naming the limit; it is
+    served as JSON on ``gctl/<rig>/<device>/limits``."""
+
+    def check(self, settings: Any, /) -> None: ...
+
+    def model_dump_json(self) -> str: ...
 
 
 class Range(Message):

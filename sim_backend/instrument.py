@@ -173,8 +173,8 @@ class Instrument:
         return self.shot.physics
 
     def _command(self, driver: SettingsDriver, settings: Message) -> Message:
-        driver.limits.check(settings)  # type: ignore[arg-type]
-        return driver.apply(settings)  # type: ignore[arg-type]
+        driver.limits.check(settings)
+        return driver.apply(settings)
 
     def set_raman(self, cmd: RamanSettings) -> Message:
         return self._command(self.raman, cmd)

@@ -20,11 +20,12 @@ import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
 from pathlib import Path
-from typing import Any, ClassVar, Generic, Protocol
+from typing import Any, ClassVar, Generic
 
 import zenoh
 
 from gctl.backend_process import READY
+from gctl.limits import Limits
 from gctl.protocol.devices import REGISTRY, SHOT, DeviceSpec, Kind, R, S
 from gctl.protocol.keys import check_name, node_key, shots_key
 from gctl.protocol.messages import Message, ShotResult, ShotTrigger
@@ -34,12 +35,6 @@ from gctl.protocol.transport import session_config
 log = logging.getLogger(__name__)
 
 LEASE_MS = 2000  # a hung node loses its liveliness token after this (NOTES-zenoh-mcap.md)
-
-
-class Limits(Protocol):
-    """A device's limits model (gctl.limits): ``check`` raises LimitError naming the limit."""
-
-    def check(self, settings: Any, /) -> None: ...
 
 
 class Driver(ABC):

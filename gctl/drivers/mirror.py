@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import threading
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import zenoh
 from pydantic import ValidationError
@@ -31,7 +31,7 @@ class StateMirror:
         self,
         session: zenoh.Session,
         rig: str,
-        types: dict[str, type[Message]],
+        types: Mapping[str, type[Message]],
         poll_s: float = 0.2,
     ) -> None:
         self._session = session

@@ -20,7 +20,7 @@ from pydantic import ValidationError
 
 from gctl.config.loader import format_validation_error
 from gctl.errors import GctlError
-from gctl.limits import LimitError
+from gctl.limits import LimitError, Limits
 from gctl.protocol.devices import DeviceSpec
 from gctl.protocol.keys import cmd_key, limits_key, state_key
 from gctl.protocol.messages import Empty, ErrorReply, Message
@@ -48,7 +48,7 @@ class DeviceServer:
         rig: str,
         spec: DeviceSpec[Any, Any, Any],
         handler: Callable[[Any], Message] | None,
-        limits: Message | None = None,
+        limits: Limits | None = None,
         publish_key: str | None = None,
         readback: Callable[[], Message] | None = None,
     ) -> None:

@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from gctl.config.schema import ApparatusConfig
-from gctl.limits import LimitError
+from gctl.limits import LimitError, Limits
 from gctl.protocol.apparatus import coil_settings
 from gctl.protocol.client import RigClient
 from gctl.protocol.devices import COILS, RAMAN, SOURCE_MASS, DeviceSpec
@@ -102,7 +102,7 @@ def block_settings(
     ]
 
 
-def rig_limits(rig: RigClient) -> dict[str, Message]:
+def rig_limits(rig: RigClient) -> dict[str, Limits]:
     """The limits of every device of ``rig`` that has limits, by device name."""
     return {d.name: rig.limits(d) for d in rig.devices if d.limits is not None}
 
@@ -110,7 +110,7 @@ def rig_limits(rig: RigClient) -> dict[str, Message]:
 def check_plan(
     plan: CampaignPlan,
     cfg: ApparatusConfig,
-    limits: Mapping[str, Message],
+    limits: Mapping[str, Limits],
     predicted_delta_nu0_hz: dict[str, float],
 ) -> list[str]:
     """Every limit the settings of the plan's blocks would break (empty: fine), each once.
@@ -128,7 +128,7 @@ def check_plan(
             if device_limits is None:
                 continue
             try:
-                device_limits.check(settings)  # type: ignore[attr-defined]
+                device_limits.check(settings)
             except LimitError as exc:
                 if str(exc) not in problems:
                     problems.append(str(exc))
