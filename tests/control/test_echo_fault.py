@@ -1,0 +1,82 @@
+"""A shot that reports another setting than the one acknowledged faults the run, and the fault
+names the setting (the registry-driven echo check of every shot)."""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from gctl.config import load_apparatus
+from gctl.drivers.kit import DriverNode, ShotDriver
+from gctl.protocol.messages import ShotResult, ShotTrigger
+from gctl.protocol.transport import free_tcp_endpoint, open_session
+from gctl.recorder import Recorder
+from gctl.sequencer.plan import load_plan
+from gctl.sequencer.predict import Predictions
+from gctl.sequencer.runner import Sequencer
+from sim_backend.config import SimulatorConfig
+from sim_backend.devices import SimCoils, SimRaman, SimSourceMass
+
+
+class OffByOneMilliampShot(ShotDriver):
+    """Reports the settings the devices hold, but 1 mA more short-coil current."""
+
+    def __init__(self, raman: SimRaman, mass: SimSourceMass, coils: SimCoils) -> None:
+        self.devices = raman, mass, coils
+
+    def shoot(self, trigger: ShotTrigger) -> ShotResult:
+        raman, mass, coils = (d.read() for d in self.devices)
+        return ShotResult(
+            shot_id=trigger.shot_id,
+            timestamp_s=1.7e9,
+            p_upper=0.5,
+            p_lower=0.5,
+            n_atoms_upper=1e6,
+            n_atoms_lower=1e6,
+            mass_position=mass.position,  # type: ignore[attr-defined]
+            detuning_hz=raman.detuning_hz,  # type: ignore[attr-defined]
+            k_sign=trigger.k_sign or raman.k_sign,  # type: ignore[attr-defined]
+            T_s=raman.T_s,  # type: ignore[attr-defined]
+            **{
+                **coils.model_dump(exclude={"schema_version"}),
+                "short_current_a": coils.short_current_a + 1e-3,  # type: ignore[attr-defined]
+            },
+        )
+
+
+@pytest.fixture()
+def lying_rig() -> Iterator[str]:
+    truth, sim = load_apparatus(None, None, []), SimulatorConfig()
+    settings = SimRaman(truth, sim), SimSourceMass(truth, sim), SimCoils(truth, sim)
+    node = DriverNode("sim", "lying", [*settings, OffByOneMilliampShot(*settings)])
+    endpoint, stop, ready = free_tcp_endpoint(), threading.Event(), threading.Event()
+    thread = threading.Thread(target=node.serve, args=([endpoint], [], stop, ready.set))
+    thread.start()
+    try:
+        assert ready.wait(10)
+        yield endpoint
+    finally:
+        stop.set()
+        thread.join(10)
+
+
+def test_a_shot_with_other_settings_faults_the_run(lying_rig: str, tmp_path: Path) -> None:
+    cfg = load_apparatus(None, None, [])
+    plan, _ = load_plan(
+        None, ["scan.enabled=false", "measurement.total_shots=40", "model_atoms=200"]
+    )
+    with open_session(connect=[lying_rig]) as session:
+        seq = Sequencer(session, plan, cfg, Predictions(cfg, 200, 0), threading.Event())
+        seq.prepare(timeout_s=10)
+        with Recorder(tmp_path / "lying.mcap") as rec:
+            outcome = seq.run(rec)
+    short_a = cfg.coils.short.current_a
+    assert outcome.status == "fault"
+    assert outcome.message.endswith(
+        f"not taken as commanded: short_current_a {short_a + 1e-3!r} "
+        f"but coils.short_current_a {short_a!r}"
+    )
+    assert outcome.n_shots == 1
