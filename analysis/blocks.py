@@ -6,6 +6,7 @@ Reads only the columns of a campaign log (gctl.logfile.CampaignLog), never the s
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -13,6 +14,7 @@ from numpy.typing import NDArray
 
 from analysis.ellipse import EllipseFit, Method, fit_ellipse
 from gctl.logfile import CampaignLog
+from gctl.records import ScanFit
 
 Array = NDArray[np.float64]
 MIN_SHOTS = 12  # below this an ellipse fit is not attempted
@@ -36,21 +38,6 @@ class BlockPhase:
     @property
     def ok(self) -> bool:
         return not self.flag
-
-
-@dataclass(frozen=True)
-class ScanResult:
-    """Delta nu_0 at one position: zero of (ellipse phase - Phi_B) by a weighted linear fit."""
-
-    position: str
-    k_sign: int
-    detunings_hz: list[float]
-    phases_rad: list[float]
-    phase_std_rad: list[float]
-    phi_b_rad: float
-    slope_rad_per_hz: float
-    delta_nu0_hz: float
-    delta_nu0_std_hz: float
 
 
 @dataclass(frozen=True)
@@ -127,9 +114,17 @@ def fit_block(
 
 
 def reduce_scan(
-    phases: list[BlockPhase], position: str, k_sign: int, phi_b_rad: float
-) -> ScanResult | None:
-    """Weighted straight line through the scan points; Delta nu_0 where it equals Phi_B."""
+    phases: list[BlockPhase],
+    position: str,
+    k_sign: int,
+    phi_b_rad: float,
+    model_delta_nu0_hz: float,
+) -> ScanFit | None:
+    """Delta nu_0 at ``position``: the zero of (ellipse phase - Phi_B), a straight line in the
+    detuning fitted with weights 1 / sigma_phi^2 (the ellipse fits' uncertainties), its
+    covariance scaled by the reduced chi^2 when the points scatter more than their errors.
+    None with fewer than two distinct usable detunings. The one Delta nu_0 fit: the live scan
+    fit of a running campaign (analysis.live) and ``gctl analyze`` both call it."""
     pts = [
         b
         for b in phases
@@ -142,30 +137,32 @@ def reduce_scan(
     if len({b.detuning_hz for b in pts}) < 2:
         return None
     nu = np.array([b.detuning_hz for b in pts])
-    phi = np.array([b.fit.phi_rad for b in pts])  # type: ignore[union-attr]
-    sd = np.array([b.fit.phi_std_rad for b in pts])  # type: ignore[union-attr]
-    w = 1.0 / np.maximum(sd, 1e-12) ** 2
+    phi = np.array([b.fit.phi_rad for b in pts if b.fit is not None])
+    sd = np.array([b.fit.phi_std_rad for b in pts if b.fit is not None])
+    w = 1.0 / np.maximum(sd, 1e-12) ** 2  # NaN (no uncertainty): no fit, None below
     nu_c = np.average(nu, weights=w)
     x = nu - nu_c
     slope = float(np.sum(w * x * phi) / np.sum(w * x * x))
     intercept = float(np.average(phi, weights=w))
-    # scale the covariance by the reduced chi^2 when the points scatter more than their errors
+    if slope == 0.0 or not math.isfinite(slope):
+        return None
     resid = phi - intercept - slope * x
     dof = max(len(pts) - 2, 1)
     scale = max(1.0, float(np.sum(w * resid**2)) / dof)
     var_i, var_s = scale / np.sum(w), scale / np.sum(w * x * x)
     root = nu_c + (phi_b_rad - intercept) / slope
     root_std = float(np.sqrt(var_i + (root - nu_c) ** 2 * var_s) / abs(slope))
-    return ScanResult(
-        position,
-        k_sign,
-        nu.tolist(),
-        phi.tolist(),
-        sd.tolist(),
-        phi_b_rad,
-        slope,
-        float(root),
-        root_std,
+    return ScanFit(
+        position=position,
+        k_sign=1 if k_sign > 0 else -1,
+        detunings_hz=nu.tolist(),
+        phases_rad=phi.tolist(),
+        phase_std_rad=np.nan_to_num(sd, nan=0.0).tolist(),
+        phi_b_model_rad=phi_b_rad,
+        slope_rad_per_hz=slope,
+        delta_nu0_hz=float(root),
+        delta_nu0_std_hz=root_std,
+        model_delta_nu0_hz=model_delta_nu0_hz,
     )
 
 

@@ -16,7 +16,6 @@ import numpy as np
 from analysis.blocks import (
     BlockPhase,
     Differences,
-    ScanResult,
     fit_blocks,
     reduce_scan,
     unit_differences,
@@ -29,10 +28,15 @@ from analysis.gvalue import (
     GResult,
     extract_g,
 )
+from analysis.predict import ModelPredictor
 from gctl.config.loader import ConfigError, validate
-from gctl.config.schema import ApparatusConfig, Coils
+from gctl.config.schema import ApparatusConfig
 from gctl.errors import UserError
 from gctl.logfile import CampaignLog, read_log
+from gctl.protocol.messages import CoilSettings
+from gctl.records import ScanFit
+
+DEFAULT_MODEL_ATOMS = 1000  # the plan's default model_atoms (logs without it)
 
 
 class AnalysisError(UserError, ValueError):
@@ -44,7 +48,7 @@ class CampaignResult:
     log: CampaignLog
     method: str
     blocks: list[BlockPhase]
-    scans: list[ScanResult]
+    scans: list[ScanFit]
     differences: list[Differences]
     allan: dict[int, tuple[np.ndarray, np.ndarray]] = field(default_factory=dict)
     g: GResult | None = None
@@ -97,21 +101,28 @@ def apparatus_from_log(log: CampaignLog) -> ApparatusConfig:
         raise AnalysisError(str(exc)) from None
 
 
-def logged_coils(cfg: ApparatusConfig, log: CampaignLog, block: int) -> Coils:
+def logged_coils(log: CampaignLog, block: int) -> CoilSettings:
     """The coil settings the instrument reported for the first shot of ``block``."""
     s = log.shots
     i = int(np.flatnonzero(s["block"] == block)[0])
-    return cfg.coils.model_copy(
-        update={
-            "bias": cfg.coils.bias.model_copy(update={"current_a": float(s["bias_current_a"][i])}),
-            "short": cfg.coils.short.model_copy(
-                update={"current_a": float(s["short_current_a"][i])}
-            ),
-            "pulse_start_after_pi_s": float(s["pulse_start_after_pi_s"][i]),
-            "pulse_duration_s": float(s["pulse_duration_s"][i]),
-            "pulse_enabled": bool(s["pulse_enabled"][i]),
-        }
+    return CoilSettings(
+        bias_current_a=float(s["bias_current_a"][i]),
+        short_current_a=float(s["short_current_a"][i]),
+        pulse_start_after_pi_s=float(s["pulse_start_after_pi_s"][i]),
+        pulse_duration_s=float(s["pulse_duration_s"][i]),
+        pulse_enabled=bool(s["pulse_enabled"][i]),
     )
+
+
+def logged_predictor(
+    log: CampaignLog, cfg: ApparatusConfig, model: CampaignModel
+) -> ModelPredictor:
+    """The running campaign's predictor (analysis.predict), from the logged plan's
+    ``model_atoms`` and ``model_seed``: offline Phi_B is the one the live scan fit used."""
+    plan = log.run_start.plan if log.run_start is not None else {}
+    n_atoms = int(plan.get("model_atoms", DEFAULT_MODEL_ATOMS))
+    seed = int(plan.get("model_seed", 0))
+    return ModelPredictor(cfg, n_atoms, seed, model.model(1))
 
 
 def _allan(d: Differences) -> tuple[np.ndarray, np.ndarray]:
@@ -165,17 +176,13 @@ def analyze(
     cfg = apparatus_from_log(log)
     model = CampaignModel(cfg, settings or AnalysisSettings())
     blocks = fit_blocks(log, method)
+    predictor = logged_predictor(log, cfg, model)
     scans = []
     for key in sorted({(b.position, b.k_sign) for b in blocks if b.kind == "scan"}):
         position, k = key
         first = next(b for b in blocks if b.kind == "scan" and (b.position, b.k_sign) == key)
-        m = model.model(k)
-        coils = logged_coils(cfg, log, first.index)
-        phi_b = float(
-            m.magnetic_phase_rad(m.nominal_atoms("upper"), coils)[0]
-            - m.magnetic_phase_rad(m.nominal_atoms("lower"), coils)[0]
-        )
-        scan = reduce_scan(blocks, position, k, phi_b)
+        phi_b = predictor.phi_b_rad(logged_coils(log, first.index), k)
+        scan = reduce_scan(blocks, position, k, phi_b, predictor.delta_nu0_hz(position, k))
         if scan is not None:
             scans.append(scan)
     pattern = str(log.run_start.plan.get("measurement", {}).get("pattern", "FCCF"))  # type: ignore[union-attr]

@@ -24,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from analysis.predict import ModelPredictor
 from gctl import records
 from gctl.backend_process import BackendProcess
 from gctl.config.loader import load_apparatus
@@ -31,12 +32,12 @@ from gctl.protocol.messages import ShotTrigger, SourceMassSettings
 from gctl.protocol.transport import free_tcp_endpoint, open_session
 from gctl.recorder import Recorder
 from gctl.sequencer.plan import load_plan
-from gctl.sequencer.predict import Predictions
 from gctl.sequencer.runner import Sequencer
+from gctl.wiring import analysis_ports, zenoh_rig
 
 
 def campaign_rate(
-    n_shots: int, window: int, sim_sets: list[str], predictions: Predictions, log: Path
+    n_shots: int, window: int, sim_sets: list[str], predictor: ModelPredictor, log: Path
 ) -> tuple[float, int]:
     """(shots per second of Sequencer.run, log bytes) for a measurement-only plan."""
     plan, _ = load_plan(
@@ -53,7 +54,8 @@ def campaign_rate(
     for s in sim_sets:
         args += ["--sim-set", s]
     with BackendProcess(args), open_session(connect=[endpoint]) as session:
-        seq = Sequencer(session, plan, predictions.cfg, predictions, threading.Event())
+        ports = analysis_ports(plan, predictor.cfg, predictor=predictor)
+        seq = Sequencer(zenoh_rig(session, plan), plan, predictor.cfg, ports, threading.Event())
         seq.prepare()
         with Recorder(log) as rec:
             t0 = time.perf_counter()
@@ -115,7 +117,7 @@ def main() -> None:
     parser.add_argument("--window", type=int, default=32)
     args = parser.parse_args()
     cfg = load_apparatus("config1")
-    predictions = Predictions(cfg, 1000, 0)
+    predictions = ModelPredictor(cfg, 1000, 0)
     for position in ("close", "far"):
         predictions.delta_nu0_hz(position)
     naive_sets = ["table.mode=per_shot", "table.n_atoms=1000"]

@@ -21,3 +21,7 @@ class UserError(GctlError):
 
 class RigError(UserError):
     """The rig did not answer, answered wrongly, refused, or faulted (the message says which)."""
+
+
+class FitError(UserError):
+    """Data that cannot be fitted (an ellipse, a Delta nu_0 scan); the message says where."""

@@ -248,7 +248,7 @@ def read_log(path: Path | str) -> CampaignLog:
                 elif topic in _MODELS:
                     lists[topic].append(_MODELS[topic].model_validate_json(data))
                 elif topic == records.RUN_START:
-                    start = records.RunStart.model_validate_json(data)
+                    start = records.run_start_from_json(data)
                 elif topic == records.RUN_STOP:
                     stop = records.RunStop.model_validate_json(data)
         except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:

@@ -17,17 +17,27 @@ from mcap.well_known import MessageEncoding, SchemaEncoding
 from mcap.writer import CompressionType, Writer
 from pydantic import BaseModel
 
+from gctl.errors import UserError
+
 PROFILE = "gctl"
 
 
+class LogExistsError(UserError, FileExistsError):
+    """The log file exists: logs are never overwritten."""
+
+
 class Recorder:
-    """Writes pydantic messages to an MCAP file; ``close()`` (or the with-block) finishes it."""
+    """Writes pydantic messages to a new MCAP file (LogExistsError if it exists: a log is never
+    overwritten); ``close()`` (or the with-block) finishes it."""
 
     def __init__(
         self, path: Path | str, flush_interval_s: float = 1.0, chunk_size: int = 1 << 20
     ) -> None:
         self.path = Path(path)
-        self._file = self.path.open("wb")
+        try:
+            self._file = self.path.open("xb")
+        except FileExistsError:
+            raise LogExistsError(f"{self.path} exists; a log is never overwritten") from None
         self._writer = Writer(self._file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library="gctl.recorder")
         self._schemas: dict[type[BaseModel], int] = {}

@@ -9,6 +9,7 @@ publication).
 
 from __future__ import annotations
 
+import json
 from typing import Any, Literal
 
 from pydantic import Field
@@ -30,20 +31,71 @@ def device_topic(device: Device, kind: Literal["cmd", "ack", "state"]) -> str:
     return f"/{device}/{kind}"
 
 
-class RunStart(Message):
-    """Everything needed to reproduce and analyse the run (first message of the log)."""
+BackendKind = Literal["embedded-simulator", "external"]
 
+
+class BackendInfo(Message):
+    """What the sequencer ran against: an embedded simulator it started itself, or a rig
+    already running at ``endpoint`` (simulated or real). Never the simulated truth: that is in
+    the sealed truth record beside the log (gctl.truth), committed here by a salted digest."""
+
+    kind: BackendKind
+    endpoint: str = Field(description="Zenoh endpoint the sequencer used")
+    noise_seed: int | None = Field(None, ge=0, description="embedded simulator's noise seed")
+    simulator: dict[str, Any] | None = Field(
+        None, description="embedded simulator's resolved settings (sim_backend.config)"
+    )
+    sim_overrides: list[str] = Field(
+        default_factory=list, description="the simulator overrides as given (--sim-set)"
+    )
+    truth_sha256: str | None = Field(
+        None, description="SHA-256 of the sealed truth record (embedded simulator)"
+    )
+
+
+class RunStart(Message):
+    """Everything needed to reproduce and analyse the run (first message of the log).
+
+    Version 2 (this one): ``run_id`` and the structured ``backend``; no command line. Version 1
+    logs (``argv``, ``endpoint``) are read through ``run_start_from_json``."""
+
+    schema_version: Literal[2] = 2  # type: ignore[assignment]  # records version apart
+    run_id: str = Field(min_length=1, max_length=64)
     campaign: str
     rig: str
-    endpoint: str = Field(description="Zenoh endpoint the sequencer used")
+    backend: BackendInfo
     plan_toml: str = Field(description="the plan file as given (raw text)")
     plan: dict[str, Any] = Field(description="the resolved, validated plan")
     apparatus: dict[str, Any] = Field(description="resolved apparatus config (analysis side)")
     seeds: dict[str, int | None]
     versions: dict[str, str]
     git_revision: str | None
-    argv: list[str]
     started_unix_s: Finite
+
+    @property
+    def endpoint(self) -> str:
+        return self.backend.endpoint
+
+
+def run_start_from_json(data: bytes | str) -> RunStart:
+    """A /run/start record of any version, as the current RunStart.
+
+    Version 1 had ``endpoint`` and ``argv`` (the command line) and no run id: the backend is
+    read from its seeds (an embedded simulator had a backend seed), the run id is derived from
+    the start time."""
+    raw = json.loads(data)
+    if not (isinstance(raw, dict) and raw.get("schema_version") == 1):
+        return RunStart.model_validate_json(data)
+    seed = (raw.get("seeds") or {}).get("backend")
+    raw["backend"] = {
+        "kind": "embedded-simulator" if seed is not None else "external",
+        "endpoint": raw.pop("endpoint", ""),
+        "noise_seed": seed,
+    }
+    raw.pop("argv", None)
+    raw["run_id"] = f"v1-{raw.get('started_unix_s', 0):.6f}"
+    raw["schema_version"] = 2
+    return RunStart.model_validate_json(json.dumps(raw))
 
 
 RunStatus = Literal["completed", "interrupted", "fault"]

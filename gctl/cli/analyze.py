@@ -55,17 +55,7 @@ def result_json(result: Any) -> dict[str, Any]:
             }
             for b in result.blocks
         ],
-        "scans": [
-            {
-                "position": s.position,
-                "k_sign": s.k_sign,
-                "delta_nu0_hz": s.delta_nu0_hz,
-                "delta_nu0_std_hz": s.delta_nu0_std_hz,
-                "slope_rad_per_hz": s.slope_rad_per_hz,
-                "phi_b_model_rad": s.phi_b_rad,
-            }
-            for s in result.scans
-        ],
+        "scans": [s.model_dump(mode="json", exclude={"schema_version"}) for s in result.scans],
         "phi_r_fc": [
             {
                 "k_sign": d.k_sign,

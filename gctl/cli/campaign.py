@@ -1,20 +1,25 @@
 """``gctl campaign run``: a campaign end to end (plan -> rig -> MCAP log -> G).
 
+A thin layer over gctl.sequencer.campaign.Campaign: it wires the analysis into the sequencer's
+ports (analysis.live), starts the embedded simulator when there is no ``--connect``, and reports.
 The end-of-run analysis is analysis.campaign (the same as ``gctl analyze LOG``); the progress
-bar's running estimate is the same reduction on the blocks so far (gctl.sequencer.estimate).
+bar's running estimate is the same reduction on the blocks so far (analysis.live).
 
 Without ``--connect`` it starts the simulated instrument as a child process on a free loopback
-port and stops it on every exit path. Ctrl-C stops after the shots in flight and closes the log.
+port and stops it on every exit path. Ctrl-C, SIGTERM and SIGHUP stop after the shots in flight
+and close the log.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import signal
 import sys
 import threading
 import time
 from contextlib import ExitStack
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
@@ -29,9 +34,9 @@ from gctl.config.loader import ConfigError
 
 if TYPE_CHECKING:
     from analysis.gvalue import AnalysisSettings
+    from gctl.backend_process import BackendProcess
     from gctl.config.schema import ApparatusConfig
     from gctl.logfile import CampaignLog
-    from gctl.records import Event, RunStart, RunStop
     from gctl.sequencer.plan import CampaignPlan
     from gctl.sequencer.runner import Outcome
 
@@ -100,72 +105,81 @@ def _default_plan() -> str:
     return default_plan_text()
 
 
-def _serve_args(args: argparse.Namespace, rig: str, endpoint: str, seed: int) -> list[str]:
-    out = ["--rig", rig, "--listen", endpoint, "--seed", str(seed)]
-    if args.preset:
-        out += ["--preset", args.preset]
-    if args.config:
-        out += ["--config", args.config]
-    for flag, values in (("--set", args.overrides), ("--truth-set", args.truth_set)):
-        for v in values:
-            out += [flag, v]
-    for v in args.sim_set:
-        out += ["--sim-set", v]
-    return out
+class _StopOnSignals:
+    """First Ctrl-C, SIGTERM or SIGHUP: set ``stop`` (the run ends after the shots in flight,
+    the log is finalized); a second one: abort (the log is still closed)."""
 
-
-class _StopOnSigint:
-    """First Ctrl-C: set ``stop`` (the run ends after the shots in flight); second: abort."""
+    SIGNALS = tuple(
+        getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP") if hasattr(signal, name)
+    )
 
     def __init__(self, stop: threading.Event) -> None:
         self.stop = stop
-        self._old: Any = None
+        self._old: dict[int, Any] = {}
 
-    def __enter__(self) -> _StopOnSigint:
-        self._old = signal.signal(signal.SIGINT, self._handle)
+    def __enter__(self) -> _StopOnSignals:
+        for sig in self.SIGNALS:
+            self._old[sig] = signal.signal(sig, self._handle)
         return self
 
-    def _handle(self, _sig: int, _frame: object) -> None:
+    def _handle(self, sig: int, _frame: object) -> None:
         if self.stop.is_set():
             raise KeyboardInterrupt
         self.stop.set()
-        print("\ngctl: stopping after the shots in flight (Ctrl-C again aborts)", file=sys.stderr)
+        name = signal.Signals(sig).name
+        print(f"\ngctl: {name}: stopping after the shots in flight (again aborts)", file=sys.stderr)
 
     def __exit__(self, *_exc: object) -> None:
-        signal.signal(signal.SIGINT, self._old)
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
 
 
-def _run_start(
-    plan: CampaignPlan, plan_text: str, cfg: ApparatusConfig, endpoint: str, embedded: bool
-) -> RunStart:
-    from gctl import provenance
-    from gctl.records import RunStart
+@dataclass
+class _Setup:
+    """Everything a run needs, from the command line or from the log it resumes."""
 
-    return RunStart(
-        campaign=plan.name,
-        rig=plan.rig,
-        endpoint=endpoint,
-        plan_toml=plan_text,
-        plan=plan.model_dump(mode="json"),
-        apparatus=cfg.model_dump(mode="json"),
-        seeds={"backend": plan.backend_seed if embedded else None, "model": plan.model_seed},
-        versions=provenance.versions(),
-        git_revision=provenance.git_revision(),
-        argv=sys.argv,
-        started_unix_s=time.time(),
+    plan: CampaignPlan
+    plan_text: str
+    cfg: ApparatusConfig
+    out: Path
+    resumed: CampaignLog | None = None
+    n_resumed: int = 0
+    truth_overrides: list[str] = field(default_factory=list)
+    truth: bytes | None = None  # sealed truth record (embedded simulator)
+    sim_overrides: list[str] = field(default_factory=list)
+    noise_seed: int = 0
+
+
+def _new_setup(args: argparse.Namespace) -> _Setup:
+    from gctl.sequencer.plan import load_plan
+
+    overrides = list(args.plan_set)
+    if args.shots is not None:
+        overrides.append(f"measurement.total_shots={args.shots}")
+    if args.seed is not None:
+        overrides.append(f"backend_seed={args.seed}")
+    try:
+        plan, plan_text = load_plan(args.plan, overrides)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
+    return _Setup(
+        plan,
+        plan_text,
+        apparatus_from_args(args),
+        out,
+        truth_overrides=list(args.truth_set),
+        sim_overrides=list(args.sim_set),
+        noise_seed=plan.backend_seed,
     )
 
 
-def _resume_source(
-    args: argparse.Namespace,
-) -> tuple[CampaignLog, CampaignPlan, str, ApparatusConfig, argparse.Namespace, int]:
-    """(log, plan, plan text, apparatus, simulator options, backend seed) of a run to resume:
-    everything from the log's run-start record (the original command line for the embedded
-    simulator's truth), the seed shifted so the resumed shots get fresh noise."""
-    from gctl.cli import build_parser
-    from gctl.config.schema import ApparatusConfig
+def _resume_setup(args: argparse.Namespace) -> _Setup:
+    """Plan, config and backend from the log's structured run-start record; the rig must be
+    of the same kind; the embedded simulator keeps its sealed truth, with fresh noise."""
     from gctl.logfile import LogError, read_log
-    from gctl.sequencer.plan import CampaignPlan
+    from gctl.sequencer.campaign import resume_source
+    from gctl.truth import read_truth
 
     given = [args.plan, args.shots, args.seed, args.preset, args.config]
     if any(v is not None for v in given) or args.plan_set or args.overrides:
@@ -173,6 +187,8 @@ def _resume_source(
             "--resume takes the plan and config from the log: give neither a plan "
             "nor --shots/--seed/--plan-set/--preset/--config/--set"
         )
+    if args.truth_set or args.sim_set:
+        raise UserError("--resume keeps the simulator of the log: no --truth-set or --sim-set")
     path = Path(args.resume)
     if not path.is_file():
         raise UserError(f"no such log file: {path}")
@@ -180,58 +196,84 @@ def _resume_source(
         log = read_log(path)
     except (OSError, LogError) as exc:
         raise UserError(f"{path}: {exc}") from None
-    start = log.run_start
-    if start is None:
-        raise UserError(f"{path}: no /run/start record, nothing to resume")
-    if log.run_stop is not None and log.run_stop.status == "completed":
-        raise UserError(f"{path}: the campaign completed; nothing to resume")
+    src = resume_source(log)
+    b = src.backend
+    if b.kind == "external" and not args.connect:
+        raise UserError(
+            f"{path} was taken on the rig at {b.endpoint}: resume it with --connect "
+            "(an embedded simulator would append simulated shots to a real rig's log)"
+        )
+    if b.kind == "embedded-simulator" and args.connect:
+        raise UserError(f"{path} was taken on an embedded simulator: resume it without --connect")
+    out = Path(args.out or path.with_name(path.stem + "-resumed.mcap"))
+    if out.resolve() == path.resolve():
+        raise UserError("--out must differ from the log given to --resume")
+    setup = _Setup(src.plan, src.plan_text, src.cfg, out, log, src.n_resumed)
+    if b.kind == "embedded-simulator":
+        if b.truth_sha256 is not None:
+            record, setup.truth = read_truth(path, b.truth_sha256)
+            setup.truth_overrides = record.truth_overrides
+        setup.sim_overrides = list(b.sim_overrides)
+        setup.noise_seed = (b.noise_seed or 0) + 1 + src.n_resumed  # fresh noise
+    return setup
+
+
+def _refuse_existing(out: Path) -> None:
+    """A log (or its truth record) is never overwritten: refused before anything runs."""
+    from gctl.truth import truth_path
+
+    for p in (out, truth_path(out)):
+        if p.exists():
+            raise UserError(f"{p} exists; a log is never overwritten (choose another --out)")
+    if not out.parent.is_dir():
+        raise UserError(f"cannot write {out}: no such directory {out.parent}")
+    if not os.access(out.parent, os.W_OK):
+        raise UserError(f"cannot write {out}: directory {out.parent} is not writable")
+
+
+def _simulator_record(overrides: list[str]) -> dict[str, Any]:
+    """The embedded simulator's resolved settings (validated before it starts)."""
+    from sim_backend.config import load_simulator_config
+
     try:
-        plan = CampaignPlan.model_validate(start.plan)
-        cfg = ApparatusConfig.model_validate(start.apparatus)
-        original = build_parser().parse_args(start.argv[1:])
-    except (ValueError, SystemExit) as exc:
-        raise UserError(f"{path}: its run-start record cannot be reused: {exc}") from None
-    original.truth_set += args.truth_set
-    original.sim_set += args.sim_set
-    n_resumed = sum(e.message.startswith("resumed from ") for e in log.events)
-    return log, plan, start.plan_toml, cfg, original, plan.backend_seed + 1 + n_resumed
+        return load_simulator_config(None, overrides).model_dump(mode="json")
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
 
 
-def _resume_event(log: CampaignLog, copied: int, seed: int) -> Event:
-    from gctl.records import Event
+def _start_backend(stack: ExitStack, setup: _Setup, endpoint: str, tmp_dir: Path) -> BackendProcess:
+    """The embedded simulator: the logged apparatus config plus the truth overrides."""
+    from gctl.backend_process import BackendProcess
+    from gctl.config.loader import to_toml
 
-    how = f"truncated: {log.truncation_message}" if log.truncated else "finished file"
-    return Event(
-        kind="info",
-        message=f"resumed from {log.path}: {copied} records copied, {log.n_shots} shots "
-        f"({how}); backend seed {seed}",
-        t_unix_s=time.time(),
-    )
-
-
-def _run_stop(outcome: Outcome) -> RunStop:
-    from gctl.records import RunStop
-
-    return RunStop(
-        status=outcome.status,
-        message=outcome.message,
-        n_shots=outcome.n_shots,
-        stopped_unix_s=time.time(),
-    )
+    cfg_file = tmp_dir / "apparatus.toml"
+    cfg_file.write_text(to_toml(setup.cfg), "utf-8")
+    serve = ["--rig", setup.plan.rig, "--listen", endpoint, "--seed", str(setup.noise_seed)]
+    serve += ["--config", str(cfg_file)]
+    for flag, values in (
+        ("--truth-set", setup.truth_overrides),
+        ("--sim-set", setup.sim_overrides),
+    ):
+        for v in values:
+            serve += [flag, v]
+    backend = BackendProcess(serve)
+    backend.start()
+    stack.callback(backend.stop)
+    return backend
 
 
 def run_campaign(args: argparse.Namespace) -> int:
+    import tempfile
+
     from tqdm import tqdm
 
     from gctl import records
-    from gctl.backend_process import BackendError, BackendProcess
-    from gctl.logrepair import copy_log
-    from gctl.protocol.client import NoReplyError
+    from gctl.backend_process import BackendError
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
-    from gctl.recorder import Recorder
-    from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S, load_plan
-    from gctl.sequencer.predict import Predictions
-    from gctl.sequencer.runner import Outcome, PlanError, Sequencer
+    from gctl.sequencer.campaign import Campaign, new_run_id
+    from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S
+    from gctl.truth import digest, new_truth, seal
+    from gctl.wiring import analysis_ports, zenoh_rig
 
     if args.connect and (args.truth_set or args.sim_set or args.seed is not None):
         raise UserError("--truth-set, --sim-set and --seed apply to the embedded simulator only")
@@ -239,42 +281,40 @@ def run_campaign(args: argparse.Namespace) -> int:
         endpoint = check_endpoint(args.connect) if args.connect else free_tcp_endpoint()
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    resumed: CampaignLog | None = None
-    if args.resume:
-        resumed, plan, plan_text, cfg, sim_args, seed = _resume_source(args)
-        out = Path(
-            args.out or Path(args.resume).with_name(Path(args.resume).stem + "-resumed.mcap")
-        )
-        if out.resolve() == Path(args.resume).resolve():
-            raise UserError("--out must differ from the log given to --resume")
+    setup = _resume_setup(args) if args.resume else _new_setup(args)
+    _refuse_existing(setup.out)
+    plan = setup.plan
+    run_id = None
+    if setup.resumed is not None and setup.resumed.run_start is not None:
+        run_id = setup.resumed.run_start.run_id
+    run_id = run_id or new_run_id()
+    if args.connect:
+        backend_info = records.BackendInfo(kind="external", endpoint=endpoint)
     else:
-        overrides = list(args.plan_set)
-        if args.shots is not None:
-            overrides.append(f"measurement.total_shots={args.shots}")
-        if args.seed is not None:
-            overrides.append(f"backend_seed={args.seed}")
-        try:
-            plan, plan_text = load_plan(args.plan, overrides)
-        except ConfigError as exc:
-            raise UserError(str(exc)) from None
-        cfg = apparatus_from_args(args)
-        sim_args, seed = args, plan.backend_seed
-        out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
-    if not args.connect:
         # An embedded simulator that stops answering will not come back, and it answers as fast
         # as it can (timing describes a real rig): Zenoh holds every query until its timeout.
         shot_s = plan.shot_timeout_s or SHOT_TIMEOUT_MARGIN_S
         plan = plan.model_copy(update={"resume_timeout_s": 0.0, "shot_timeout_s": shot_s})
+        if setup.truth is None:
+            setup.truth = seal(new_truth(run_id, setup.truth_overrides))
+        backend_info = records.BackendInfo(
+            kind="embedded-simulator",
+            endpoint=endpoint,
+            noise_seed=setup.noise_seed,
+            simulator=_simulator_record(setup.sim_overrides),
+            sim_overrides=setup.sim_overrides,
+            truth_sha256=digest(setup.truth),
+        )
     stop = threading.Event()
+    settings = _analysis_settings(args)
     with ExitStack() as stack:
         backend = None
         if not args.connect:
-            backend = BackendProcess(_serve_args(sim_args, plan.rig, endpoint, seed))
-            backend.start()
-            stack.callback(backend.stop)
-        predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
+            tmp_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="gctl-")))
+            backend = _start_backend(stack, setup, endpoint, tmp_dir)
+        ports = analysis_ports(plan, setup.cfg, settings)
         for position in ("close", "far"):  # build the model while the backend warms up
-            predictions.delta_nu0_hz(position)
+            ports.predictor.delta_nu0_hz(position)
         if backend is not None:
             try:
                 backend.wait_ready()
@@ -286,19 +326,24 @@ def run_campaign(args: argparse.Namespace) -> int:
             )
         except ValueError as exc:
             raise UserError(str(exc)) from None
-        settings = _analysis_settings(args)
-        seq = Sequencer(
-            session, plan, cfg, predictions, stop, resume_from=resumed, analysis=settings
+        campaign = Campaign(
+            zenoh_rig(session, plan),
+            plan,
+            setup.cfg,
+            ports,
+            backend_info,
+            plan_text=setup.plan_text,
+            truth=setup.truth if not args.connect else None,
+            resume_from=setup.resumed,
+            run_id=run_id,
+            stop=stop,
         )
-        try:
-            plan_cost = seq.prepare()
-        except (PlanError, NoReplyError) as exc:
-            raise UserError(str(exc)) from None
+        plan_cost = campaign.prepare()
         for line in plan_cost.summary_lines():
             print(line, file=sys.stderr)
         bar = tqdm(
             total=plan_cost.n_shots,
-            initial=seq.n_shots,
+            initial=campaign.n_shots,
             unit="shot",
             file=sys.stderr,
             disable=args.no_progress,
@@ -312,27 +357,11 @@ def run_campaign(args: argparse.Namespace) -> int:
             if note:
                 bar.set_postfix_str(note, refresh=False)
 
-        seq.progress = progress
-        with Recorder(out) as rec:
-            if resumed is not None:
-                copied = copy_log(resumed.path, rec, skip={records.RUN_STOP})
-                rec.write(records.EVENTS, _resume_event(resumed, copied, seed))
-            else:
-                rec.write(
-                    records.RUN_START,
-                    _run_start(plan, plan_text, cfg, endpoint, backend is not None),
-                )
-            try:
-                with _StopOnSigint(stop):
-                    outcome = seq.run(rec)
-            except BaseException as exc:  # a second Ctrl-C, or a bug: still close the run
-                status = "interrupted" if isinstance(exc, KeyboardInterrupt) else "fault"
-                message = f"aborted: {type(exc).__name__}: {exc}"
-                rec.write(records.RUN_STOP, _run_stop(Outcome(status, message, seq.n_shots)))
-                raise
-            rec.write(records.RUN_STOP, _run_stop(outcome))
+        campaign.progress = progress
+        with _StopOnSignals(stop):
+            outcome = campaign.run(setup.out)
         bar.close()
-    return _report(args, out, outcome, settings)
+    return _report(args, setup.out, outcome, settings)
 
 
 def _analysis_settings(args: argparse.Namespace) -> AnalysisSettings:

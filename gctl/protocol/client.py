@@ -9,14 +9,21 @@ validate raises ``BadReplyError``. ``request`` returns a
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable, Mapping
+from collections.abc import Callable, Iterable, Mapping
 from typing import Generic
 
 import zenoh
 from pydantic import ValidationError
 
 from gctl.errors import RigError
-from gctl.protocol.keys import DEVICES, Device, cmd_key, limits_key
+from gctl.protocol.keys import (
+    DEVICES,
+    Device,
+    cmd_key,
+    limits_key,
+    node_wildcard,
+    state_wildcard,
+)
 from gctl.protocol.messages import Empty, ErrorReply, M, Message
 
 DEFAULT_TIMEOUTS_S: Mapping[Device, float] = {
@@ -119,3 +126,22 @@ class RigClient:
                 raise NoReplyError(f"rig {self.rig!r}: no device serves {', '.join(missing)}")
             if missing:
                 time.sleep(0.02)
+
+    def subscribe_states(self, on_state: Callable[[str, bytes], None]) -> zenoh.Subscriber[None]:
+        """``on_state(device, payload)`` for every device state publication of the rig."""
+
+        def handler(sample: zenoh.Sample) -> None:
+            on_state(str(sample.key_expr).split("/")[2], sample.payload.to_bytes())
+
+        return self._session.declare_subscriber(state_wildcard(self.rig), handler)
+
+    def watch_nodes(self, on_lost: Callable[[str], None]) -> zenoh.Subscriber[None]:
+        """``on_lost(token key)`` whenever a node's liveliness token of the rig goes away."""
+
+        def handler(sample: zenoh.Sample) -> None:
+            if sample.kind == zenoh.SampleKind.DELETE:
+                on_lost(str(sample.key_expr))
+
+        return self._session.liveliness().declare_subscriber(
+            node_wildcard(self.rig), handler, history=True
+        )

@@ -12,9 +12,10 @@ from __future__ import annotations
 from collections.abc import Callable
 
 from gctl import records
-from gctl.protocol.client import NoReplyError, RequestError, RigClient
+from gctl.protocol.client import NoReplyError, RequestError
 from gctl.protocol.keys import Device
 from gctl.protocol.messages import M, Message
+from gctl.sequencer.ports import Rig
 
 Write = Callable[[str, Message], None]  # (topic, message): into the run's log
 
@@ -22,7 +23,7 @@ Write = Callable[[str, Message], None]  # (topic, message): into the run's log
 class DeviceCommands:
     """The commands sent to one rig and the acknowledgements it gave."""
 
-    def __init__(self, rig: RigClient, write: Write) -> None:
+    def __init__(self, rig: Rig, write: Write) -> None:
         self.rig = rig
         self._write = write
         self._acks: dict[str, Message] = {}

@@ -1,8 +1,8 @@
 """Pause, resume and stop of a run, at shot boundaries (the states: gctl.sequencer.states).
 
 A pause comes from the operator (``request_pause``, ended by ``request_resume``) or from the rig:
-a request without reply, or a liveliness token gone (``on_node``). A rig pause waits until every
-device is served again, at most ``resume_timeout_s`` (then FaultError; 0: a fault at once).
+a request without reply, or a lost liveliness token (``on_node_lost``). A rig pause waits until
+every device is served again, at most ``resume_timeout_s`` (then FaultError; 0: a fault at once).
 Either pause ends with the commanded settings forgotten (``forget_settings``), so that every
 setting is commanded again before the next shot (a restarted driver holds defaults, the operator
 may have touched the rig); ``resumed()``, once they are acknowledged, returns to running. A stop
@@ -15,11 +15,10 @@ import threading
 import time
 from collections.abc import Callable
 
-import zenoh
-
 from gctl.errors import GctlError, RigError
-from gctl.protocol.client import NoReplyError, RigClient
+from gctl.protocol.client import NoReplyError
 from gctl.records import EventKind
+from gctl.sequencer.ports import Rig
 from gctl.sequencer.states import RunStateMachine
 
 
@@ -38,7 +37,7 @@ class PauseControl:
     def __init__(
         self,
         machine: RunStateMachine,
-        rig: RigClient,
+        rig: Rig,
         stop: threading.Event,
         resume_timeout_s: float,
         event: Callable[[EventKind, str], None],
@@ -79,10 +78,9 @@ class PauseControl:
             self.machine.to("stopping", "stop requested")
         return self.stop.is_set()
 
-    def on_node(self, sample: zenoh.Sample) -> None:
-        """Liveliness subscriber: a token gone is a lost node."""
-        if sample.kind == zenoh.SampleKind.DELETE:
-            self.lost.append(str(sample.key_expr))
+    def on_node_lost(self, node: str) -> None:
+        """A liveliness token gone: a lost node."""
+        self.lost.append(node)
 
     def wait_for_rig(self, reason: str) -> None:
         """Pause until every device is served again (FaultError after resume_timeout_s)."""

@@ -23,25 +23,15 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-import zenoh
 from pydantic import ValidationError
 
-from analysis.gvalue import AnalysisSettings, GResult
 from gctl import records
 from gctl.config.schema import ApparatusConfig
-from gctl.errors import UserError
+from gctl.errors import FitError, UserError
 from gctl.limits import CoilLimits, RamanLimits, SourceMassLimits
 from gctl.logfile import CampaignLog
 from gctl.protocol.apparatus import coil_settings
-from gctl.protocol.client import (
-    DEFAULT_TIMEOUTS_S,
-    BadReplyError,
-    NoReplyError,
-    Pending,
-    RequestError,
-    RigClient,
-)
-from gctl.protocol.keys import node_wildcard, state_wildcard
+from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
 from gctl.protocol.messages import (
     CoilSettings,
     Message,
@@ -53,11 +43,9 @@ from gctl.protocol.messages import (
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
 from gctl.sequencer.commands import DeviceCommands
-from gctl.sequencer.estimate import LiveEstimate
 from gctl.sequencer.pauses import FaultError, PauseControl, StoppedError
 from gctl.sequencer.plan import CampaignPlan
-from gctl.sequencer.predict import Predictions
-from gctl.sequencer.scan import FitError, Phase, ellipse_phase, fit_scan
+from gctl.sequencer.ports import Ports, Reply, Rig, RunningG
 from gctl.sequencer.states import RunState, RunStateMachine
 from gctl.sequencer.work import BlockData, LoggedWork, todo
 
@@ -78,7 +66,7 @@ class Outcome:
     message: str
     n_shots: int
     scans: dict[str, records.ScanFit] = field(default_factory=dict)
-    live_estimate: GResult | None = None  # statistical only (gctl.sequencer.estimate)
+    live_estimate: RunningG | None = None  # statistical only (the LiveAnalysis port)
 
 
 def _noop(_shots: int, _note: str | None) -> None:
@@ -86,27 +74,26 @@ def _noop(_shots: int, _note: str | None) -> None:
 
 
 class Sequencer:
-    """Runs one plan; ``progress(new_shots, note)`` is called after every shot and with notes
-    (scan results, running estimate). ``resume_from``: the log of an earlier run of the same
-    plan; its shots count as taken and only the missing ones are run. ``analysis``: the model
-    settings of the running estimate (default AnalysisSettings())."""
+    """Runs one plan on ``rig`` with the ``ports`` it is given (gctl.sequencer.ports);
+    ``progress(new_shots, note)`` is called after every shot and with notes (scan results,
+    running estimate). ``resume_from``: the log of an earlier run of the same plan; its shots
+    count as taken and only the missing ones are run."""
 
     def __init__(
         self,
-        session: zenoh.Session,
+        rig: Rig,
         plan: CampaignPlan,
         cfg: ApparatusConfig,
-        predictions: Predictions,
+        ports: Ports,
         stop: threading.Event,
         progress: Callable[[int, str | None], None] = _noop,
         resume_from: CampaignLog | None = None,
-        analysis: AnalysisSettings | None = None,
     ) -> None:
-        self.session = session
         self.plan = plan
         self.cfg = cfg
-        self.predictions = predictions
-        self.rig = RigClient(session, plan.rig, {**DEFAULT_TIMEOUTS_S, "shot": plan.shot_timeout()})
+        self.predictor = ports.predictor
+        self.live = ports.live
+        self.rig = rig
         self._stop = stop
         self.progress = progress
         self._rec: Recorder | None = None
@@ -129,7 +116,6 @@ class Sequencer:
         self._next_shot = max(time.time_ns() // 1000, self._logged.last_shot_id + 1)
         self._n_shots = resume_from.n_shots if resume_from else 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)
-        self.live = LiveEstimate(cfg, plan.measurement, analysis)
 
     @property
     def n_shots(self) -> int:
@@ -160,7 +146,7 @@ class Sequencer:
                 coils=self.rig.limits("coils", CoilLimits),
             )
             positions = {b.position for b in self.blocks}
-            predicted = {p: self.predictions.delta_nu0_hz(p) for p in sorted(positions)}
+            predicted = {p: self.predictor.delta_nu0_hz(p) for p in sorted(positions)}
             problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
             if problems:
                 raise PlanError("plan refused by the rig's limits: " + "; ".join(problems))
@@ -178,10 +164,8 @@ class Sequencer:
         self._unlogged.clear()
         outcome = Outcome("completed", "", 0)
         self.machine.to("running", "plan validated")
-        state_sub = self.session.declare_subscriber(state_wildcard(self.plan.rig), self._on_state)
-        node_sub = self.session.liveliness().declare_subscriber(
-            node_wildcard(self.plan.rig), self.pauses.on_node, history=True
-        )
+        state_sub = self.rig.subscribe_states(self._on_state)
+        node_sub = self.rig.watch_nodes(self.pauses.on_node_lost)
         try:
             self._execute(outcome)
         except (FaultError, RequestError, BadReplyError, NoReplyError, FitError) as exc:
@@ -204,17 +188,17 @@ class Sequencer:
         return outcome
 
     def _execute(self, outcome: Outcome) -> None:
-        scans: dict[str, list[tuple[float, Phase]]] = {}
         outcome.scans.update(self._resumed_scans)
+        n_points: dict[str, int] = {}
         for index, spec in enumerate(self.blocks):
             if self.pauses.stopping():
                 return
             if spec.kind == "scan":
-                dnu0 = self.predictions.delta_nu0_hz(spec.position, spec.k_sign)
+                dnu0 = self.predictor.delta_nu0_hz(spec.position, spec.k_sign)
                 detuning = dnu0 + spec.offset_hz
             else:
                 fit = outcome.scans.get(spec.position)
-                dnu0 = fit.delta_nu0_hz if fit else self.predictions.delta_nu0_hz(spec.position)
+                dnu0 = fit.delta_nu0_hz if fit else self.predictor.delta_nu0_hz(spec.position)
                 detuning = dnu0 * (1.0 + self.plan.measurement.detuning_offset_rel)
             data = self._run_block(index, spec, detuning)
             if data is None:
@@ -222,33 +206,19 @@ class Sequencer:
             if spec.kind == "scan":
                 if spec.position in outcome.scans:
                     continue  # fitted before the resume
-                where = f"scan {spec.position} at {data.detuning_hz:.6g} Hz"
-                scans.setdefault(spec.position, []).append(
-                    (data.detuning_hz, ellipse_phase(data.p_lower, data.p_upper, where))
-                )
-                if len(scans[spec.position]) == len(self.plan.scan.offsets_hz):
-                    outcome.scans[spec.position] = self._fit_scan(spec.position, scans, data.coils)
+                self.live.scan_point(index, spec.position, data)
+                n_points[spec.position] = n_points.get(spec.position, 0) + 1
+                if n_points[spec.position] == len(self.plan.scan.offsets_hz):
+                    outcome.scans[spec.position] = self._fit_scan(spec.position, data.coils)
                 continue
-            for b in self.live.add(index, spec.position, data):
-                if not b.ok:
-                    self._event("info", f"live estimate: block {index} k {b.k_sign:+d}: {b.flag}")
+            for flag in self.live.add_block(index, spec.position, data):
+                self._event("info", f"live estimate: {flag}")
             g = outcome.live_estimate = self.live.g
             if g is not None:
                 self.progress(0, f"G/G0={g.G_m3_kg_s2 / g.G0_m3_kg_s2:.6f}")
 
-    def _fit_scan(
-        self, position: str, scans: dict[str, list[tuple[float, Phase]]], coils: CoilSettings
-    ) -> records.ScanFit:
-        k = self.plan.scan.k_sign
-        points = scans[position]
-        fit = fit_scan(
-            position,
-            k,
-            [d for d, _ in points],
-            [p for _, p in points],
-            self.predictions.phi_b_rad(coils, k),
-            self.predictions.delta_nu0_hz(position, k),
-        )
+    def _fit_scan(self, position: str, coils: CoilSettings) -> records.ScanFit:
+        fit = self.live.scan_fit(position, self.plan.scan.k_sign, coils)
         self._write(records.SCAN, fit)
         self.progress(0, f"Dnu0 {position} = {fit.delta_nu0_hz / 1e6:.4f} MHz")
         return fit
@@ -326,7 +296,7 @@ class Sequencer:
     ) -> tuple[list[int | None], str]:
         """Send the triggers of ``left`` (pipelined) until done, a pause or stop request, or a
         lost node; collect every reply. Returns (triggers still to send, why shots were lost)."""
-        pending: deque[tuple[int | None, ShotTrigger, Pending[ShotResult]]] = deque()
+        pending: deque[tuple[int | None, ShotTrigger, Reply[ShotResult]]] = deque()
         missed: list[int | None] = []
         lost = ""
 
@@ -357,7 +327,7 @@ class Sequencer:
         return missed + left[sent:], lost
 
     def _collect(
-        self, pending: Pending[ShotResult], spec: schedule.BlockSpec, raman: RamanSettings
+        self, pending: Reply[ShotResult], spec: schedule.BlockSpec, raman: RamanSettings
     ) -> ShotResult:
         shot = pending.result()
         self._write(records.SHOTS, shot, int(shot.timestamp_s * 1e9))
@@ -385,13 +355,12 @@ class Sequencer:
         else:
             self._write(records.RUN_STATE, t)
 
-    def _on_state(self, sample: zenoh.Sample) -> None:
-        device = str(sample.key_expr).split("/")[2]
+    def _on_state(self, device: str, payload: bytes) -> None:
         model = STATE_MODELS.get(device)
         if model is None:
             return
         try:
-            state = model.model_validate_json(sample.payload.to_bytes())
+            state = model.model_validate_json(payload)
         except ValidationError as exc:
             self._event("info", f"invalid {device} state publication: {exc.error_count()} errors")
             return

@@ -8,22 +8,20 @@ model build for all campaigns) and writes a real MCAP log that the analysis read
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 import numpy as np
 
 from analysis.campaign import analyze_log
 from analysis.gvalue import AnalysisSettings
+from analysis.predict import ModelPredictor
 from gctl.backend_process import BackendProcess
-from gctl.cli.campaign import _run_start, _run_stop
 from gctl.config import load_apparatus
 from gctl.protocol.transport import free_tcp_endpoint, open_session
-from gctl.recorder import Recorder
-from gctl.records import RUN_START, RUN_STOP
+from gctl.records import BackendInfo
+from gctl.sequencer.campaign import Campaign
 from gctl.sequencer.plan import load_plan
-from gctl.sequencer.predict import Predictions
-from gctl.sequencer.runner import Sequencer
+from gctl.wiring import analysis_ports, zenoh_rig
 
 N_SEEDS = 20
 G_TRUE = 6.67430e-11 * (1 + 300e-6)
@@ -55,18 +53,22 @@ def test_injected_g_is_recovered_with_unit_pulls(tmp_path: Path) -> None:
         "--sim-set",
         "table.n_atoms_magnetic=20",
     ]
-    predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
+    predictor = ModelPredictor(cfg, plan.model_atoms, plan.model_seed)  # one model for all
     settings = AnalysisSettings(model_atoms=4000, systematics=False)
     g_fit, sigma = [], []
     with BackendProcess(serve) as _backend, open_session(connect=[endpoint]) as session:
         for seed in range(N_SEEDS):
             out = tmp_path / f"c{seed}.mcap"
-            seq = Sequencer(session, plan, cfg, predictions, threading.Event())
-            seq.prepare()
-            with Recorder(out) as rec:
-                rec.write(RUN_START, _run_start(plan, plan_text, cfg, endpoint, True))
-                outcome = seq.run(rec)
-                rec.write(RUN_STOP, _run_stop(outcome))
+            campaign = Campaign(
+                zenoh_rig(session, plan),
+                plan,
+                cfg,
+                analysis_ports(plan, cfg, predictor=predictor),
+                BackendInfo(kind="external", endpoint=endpoint),
+                plan_text=plan_text,
+            )
+            campaign.prepare()
+            outcome = campaign.run(out)
             assert outcome.status == "completed"
             result = analyze_log(out, settings=settings)
             assert result.g is not None, result.problems

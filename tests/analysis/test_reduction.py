@@ -67,13 +67,13 @@ def test_scan_zero_crossing_with_uncertainty() -> None:
         block(i, "scan", "close", nu, 0.0, phi_b + slope * (nu - nu0) + rng.normal(0, 1e-3))
         for i, nu in enumerate(nus)
     ]
-    scan = reduce_scan(blocks, "close", 1, phi_b)
+    scan = reduce_scan(blocks, "close", 1, phi_b, nu0)
     assert scan is not None
     assert scan.slope_rad_per_hz == pytest.approx(slope, rel=0.05)
     # 1 mrad per point, 5 points, slope 2e-8 rad/Hz: sigma(nu0) ~ 1e-3 / sqrt(5) / 2e-8 = 22 kHz
     assert 5e3 < scan.delta_nu0_std_hz < 1e5
     assert abs(scan.delta_nu0_hz - nu0) < 4 * scan.delta_nu0_std_hz
-    assert reduce_scan(blocks[:1], "close", 1, phi_b) is None
+    assert reduce_scan(blocks[:1], "close", 1, phi_b, nu0) is None
 
 
 def test_format_g() -> None:

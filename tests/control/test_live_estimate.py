@@ -1,9 +1,10 @@
-"""The running G estimate is the end-of-run reduction on the blocks so far: after the last block
-it equals analysis.campaign's G on the finished log, per k_eff direction."""
+"""The live reduction is the offline one: after the last block the running G equals
+analysis.campaign's G on the finished log (per k_eff direction), and each live Delta nu_0 scan
+fit logged in /scan equals `gctl analyze`'s fit of the same log. A real `gctl backend serve`
+process, the Campaign object in this process, a real MCAP log."""
 
 from __future__ import annotations
 
-import threading
 from pathlib import Path
 
 import pytest
@@ -11,17 +12,17 @@ import pytest
 from analysis.campaign import analyze_log
 from analysis.gvalue import AnalysisSettings
 from gctl.backend_process import BackendProcess
-from gctl.cli.campaign import _run_start, _run_stop
 from gctl.config import load_apparatus
+from gctl.logfile import read_log
 from gctl.protocol.transport import open_session
-from gctl.recorder import Recorder
-from gctl.records import RUN_START, RUN_STOP
+from gctl.records import BackendInfo
+from gctl.sequencer.campaign import Campaign
 from gctl.sequencer.plan import load_plan
-from gctl.sequencer.predict import Predictions
-from gctl.sequencer.runner import Sequencer
+from gctl.wiring import analysis_ports, zenoh_rig
 
 PLAN = [
-    "scan.enabled=false",
+    "scan.shots_per_point=40",
+    "scan.offsets_hz=[-2e6, 0.0, 2e6]",
     "measurement.shots_per_block=48",  # 24 per k_eff direction
     "measurement.total_shots=576",  # 12 blocks = 3 FCCF units
     "measurement.k_reversal=true",
@@ -29,7 +30,7 @@ PLAN = [
 ]
 
 
-def test_running_estimate_is_the_end_of_run_g(
+def test_live_reduction_is_the_offline_one(
     backend: tuple[str, BackendProcess], tmp_path: Path
 ) -> None:
     endpoint, _ = backend
@@ -46,21 +47,28 @@ def test_running_estimate_is_the_end_of_run_g(
             shots_at_first_g.append(n_shots)
 
     out = tmp_path / "live.mcap"
-    predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
     with open_session(connect=[endpoint]) as session:
-        seq = Sequencer(
-            session, plan, cfg, predictions, threading.Event(), progress, analysis=settings
+        campaign = Campaign(
+            zenoh_rig(session, plan),
+            plan,
+            cfg,
+            analysis_ports(plan, cfg, settings),
+            BackendInfo(kind="external", endpoint=endpoint),
+            plan_text=plan_text,
         )
-        seq.prepare()
-        with Recorder(out) as rec:
-            rec.write(RUN_START, _run_start(plan, plan_text, cfg, endpoint, True))
-            outcome = seq.run(rec)
-            rec.write(RUN_STOP, _run_stop(outcome))
+        campaign.progress = progress
+        campaign.prepare()
+        outcome = campaign.run(out)
     assert outcome.status == "completed", outcome.message
-    assert shots_at_first_g == [8 * 48]  # shown from the second complete unit on
-    live, final = outcome.live_estimate, analyze_log(out, settings=settings).g
+    n_scan = 2 * 3 * 40
+    assert shots_at_first_g == [n_scan + 8 * 48]  # shown from the second complete unit on
+    offline = analyze_log(out, settings=settings)
+    live, final = outcome.live_estimate, offline.g
     assert live is not None and final is not None
-    assert live.per_k.keys() == {1, -1}
     assert live.G_m3_kg_s2 == pytest.approx(final.G_m3_kg_s2, rel=1e-12)
     assert live.stat_rel == pytest.approx(final.stat_rel, rel=1e-9)
-    assert live.per_k == pytest.approx(final.per_k, rel=1e-12)
+    assert final.per_k.keys() == {1, -1}
+    assert getattr(live, "per_k", None) == pytest.approx(final.per_k, rel=1e-12)
+    logged = read_log(out).scans
+    assert [s.position for s in logged] == ["close", "far"]
+    assert logged == offline.scans  # the one Delta nu_0 fit, the one Phi_B (cloud mean)

@@ -45,16 +45,16 @@ def write_example(path: Path, n: int) -> None:
         rec.write(
             records.RUN_START,
             records.RunStart(
+                run_id="test-run",
                 campaign="t",
                 rig="sim",
-                endpoint="tcp/127.0.0.1:1",
+                backend=records.BackendInfo(kind="external", endpoint="tcp/127.0.0.1:1"),
                 plan_toml="",
                 plan={},
                 apparatus={"name": "x"},
                 seeds={"backend": 1},
                 versions={"gctl": "0"},
                 git_revision=None,
-                argv=[],
                 started_unix_s=1.0,
             ),
         )

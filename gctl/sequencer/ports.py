@@ -1,0 +1,112 @@
+"""The ports of the sequencer: what it is given, never imports (docs/architecture.md).
+
+- ``Rig``: the devices (gctl.protocol.client.RigClient over Zenoh is one implementation; the
+  tests use in-process stand-ins).
+- ``Predictor``: the model's Delta nu_0 and Phi_B for given settings.
+- ``LiveAnalysis``: the scan fit and the running G, on the same code path as the offline
+  analysis (analysis.live implements both ports on top of analysis.campaign).
+
+Structural types (``typing.Protocol``): anything with these methods is a port.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from typing import Protocol, TypeVar
+
+from gctl.protocol.keys import Device
+from gctl.protocol.messages import CoilSettings, Message
+from gctl.records import ScanFit
+from gctl.sequencer.work import BlockData
+
+M = TypeVar("M", bound=Message)
+M_co = TypeVar("M_co", bound=Message, covariant=True)
+
+
+class Reply(Protocol[M_co]):
+    """A request in flight; ``result()`` waits for the reply (RigError subclasses on failure)."""
+
+    def result(self) -> M_co: ...
+
+
+class Subscription(Protocol):
+    def undeclare(self) -> None: ...
+
+
+class Rig(Protocol):
+    """The devices of one rig, as the sequencer uses them."""
+
+    rig: str
+
+    def request(self, device: Device, message: Message, reply_type: type[M]) -> Reply[M]: ...
+
+    def command(self, device: Device, message: Message, reply_type: type[M]) -> M: ...
+
+    def limits(self, device: Device, limits_type: type[M], timeout_s: float = 5.0) -> M: ...
+
+    def wait_ready(self, devices: Iterable[Device] = ..., timeout_s: float = 10.0) -> None: ...
+
+    def subscribe_states(self, on_state: Callable[[str, bytes], None]) -> Subscription:
+        """Call ``on_state(device, payload)`` for every device state publication."""
+        ...
+
+    def watch_nodes(self, on_lost: Callable[[str], None]) -> Subscription:
+        """Call ``on_lost(node)`` whenever a node of the rig goes away."""
+        ...
+
+
+class Predictor(Protocol):
+    """The apparatus model's predictions for the settings the sequencer commands."""
+
+    def delta_nu0_hz(self, position: str, k_sign: int = 1) -> float:
+        """Delta nu_0 (Hz) that cancels the gravity gradient at ``position``."""
+        ...
+
+    def phi_b_rad(self, coils: CoilSettings, k_sign: int) -> float:
+        """Gradiometer magnetic phase Phi_B (rad) of the coil settings, cloud mean."""
+        ...
+
+
+class RunningG(Protocol):
+    """The running G estimate (statistical uncertainty only)."""
+
+    @property
+    def G_m3_kg_s2(self) -> float: ...
+
+    @property
+    def G0_m3_kg_s2(self) -> float: ...
+
+    @property
+    def stat_rel(self) -> float: ...
+
+
+class LiveAnalysis(Protocol):
+    """Reduction while the campaign runs, identical to the offline one on the same shots."""
+
+    def warm(self) -> None:
+        """Compute what the running estimate needs now, not between blocks."""
+        ...
+
+    def scan_point(self, index: int, position: str, data: BlockData) -> None:
+        """Fit one point (block ``index``) of the Delta nu_0 scan at ``position``."""
+        ...
+
+    def scan_fit(self, position: str, k_sign: int, coils: CoilSettings) -> ScanFit:
+        """Delta nu_0 at ``position`` from its points so far (FitError when it cannot)."""
+        ...
+
+    def add_block(self, index: int, position: str, data: BlockData) -> Sequence[str]:
+        """Fit measurement block ``index``, update ``g``; returns why phases are unusable."""
+        ...
+
+    @property
+    def g(self) -> RunningG | None: ...
+
+
+@dataclass(frozen=True)
+class Ports:
+    """What the sequencer is given besides the rig."""
+
+    predictor: Predictor
+    live: LiveAnalysis

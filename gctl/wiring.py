@@ -1,0 +1,39 @@
+"""The composition root: the sequencer's ports filled with the analysis and the Zenoh rig.
+
+The sequencer imports no analysis and the analysis no sequencer (docs/architecture.md); this
+module and the CLI are where the two meet. A notebook runs a campaign with the same calls:
+
+    rig = zenoh_rig(session, plan)
+    campaign = Campaign(rig, plan, cfg, analysis_ports(plan, cfg), backend)
+"""
+
+from __future__ import annotations
+
+import zenoh
+
+from analysis.gvalue import AnalysisSettings
+from analysis.live import LiveCampaignAnalysis
+from analysis.predict import ModelPredictor
+from gctl.config.schema import ApparatusConfig
+from gctl.protocol.client import DEFAULT_TIMEOUTS_S, RigClient
+from gctl.sequencer.plan import CampaignPlan
+from gctl.sequencer.ports import Ports
+
+
+def analysis_ports(
+    plan: CampaignPlan,
+    cfg: ApparatusConfig,
+    settings: AnalysisSettings | None = None,
+    predictor: ModelPredictor | None = None,
+) -> Ports:
+    """The model predictor (``plan.model_atoms``, ``plan.model_seed``) and the live analysis
+    (the running G with ``settings``, default AnalysisSettings()) of a campaign of ``plan``."""
+    predictor = predictor or ModelPredictor(cfg, plan.model_atoms, plan.model_seed)
+    m = plan.measurement
+    k_signs = (m.k_sign, -m.k_sign) if m.k_reversal else (m.k_sign,)
+    return Ports(predictor, LiveCampaignAnalysis(cfg, predictor, m.pattern, k_signs, settings))
+
+
+def zenoh_rig(session: zenoh.Session, plan: CampaignPlan) -> RigClient:
+    """The rig of ``plan`` over Zenoh, shot triggers waiting ``plan.shot_timeout()``."""
+    return RigClient(session, plan.rig, {**DEFAULT_TIMEOUTS_S, "shot": plan.shot_timeout()})
