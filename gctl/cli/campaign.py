@@ -115,6 +115,7 @@ class _StopOnSignals:
 
     def __init__(self, stop: threading.Event) -> None:
         self.stop = stop
+        self.received: int | None = None  # the first signal
         self._old: dict[int, Any] = {}
 
     def __enter__(self) -> _StopOnSignals:
@@ -126,6 +127,7 @@ class _StopOnSignals:
         if self.stop.is_set():
             raise KeyboardInterrupt
         self.stop.set()
+        self.received = sig
         name = signal.Signals(sig).name
         print(f"\ngctl: {name}: stopping after the shots in flight (again aborts)", file=sys.stderr)
 
@@ -358,10 +360,13 @@ def run_campaign(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(note, refresh=False)
 
         campaign.progress = progress
-        with _StopOnSignals(stop):
+        with _StopOnSignals(stop) as signals:
             outcome = campaign.run(setup.out)
         bar.close()
-    return _report(args, setup.out, outcome, settings)
+    status = _report(args, setup.out, outcome, settings)
+    if status == 130 and signals.received is not None:
+        return 128 + signals.received  # the shell's convention: 143 for SIGTERM, 129 for SIGHUP
+    return status
 
 
 def _analysis_settings(args: argparse.Namespace) -> AnalysisSettings:

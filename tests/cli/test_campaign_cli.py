@@ -10,6 +10,7 @@ import threading
 import time
 from pathlib import Path
 
+import pytest
 from proc_utils import FAST_SIM as FAST_TABLES
 from proc_utils import children, small_plan
 
@@ -80,7 +81,10 @@ def test_bad_plan_is_one_line(tmp_path: Path) -> None:
     assert done.stderr.count("\n") == 1 and "measurement.pattern" in done.stderr
 
 
-def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
+def test_a_signal_stops_cleanly_and_reaps_the_backend(tmp_path: Path, sig: int) -> None:
+    """Ctrl-C, SIGTERM (a batch system, systemd) and SIGHUP (the terminal closed) alike: the
+    shots in flight collected, the log finalized, the exit status 128 + the signal."""
     out = tmp_path / "log.mcap"
     argv = [GCTL, "campaign", "run", str(write_plan(tmp_path)), "--shots", "1000000"]
     proc = subprocess.Popen(
@@ -106,7 +110,7 @@ def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
         kids = children(proc.pid)
         assert kids, "the backend child should be running"
         time.sleep(0.5)
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(sig)
         proc.wait(timeout=60)
         assert proc.stdout is not None
         stdout = proc.stdout.read()
@@ -115,7 +119,7 @@ def test_ctrl_c_stops_cleanly_and_reaps_the_backend(tmp_path: Path) -> None:
             proc.kill()
             proc.wait()
     reader.join(timeout=5)
-    assert proc.returncode == 130, "".join(err)
+    assert proc.returncode == 128 + sig, "".join(err)
     assert "stopping after the shots in flight" in "".join(err)
     for child in kids:
         assert not os.path.exists(f"/proc/{child}"), "backend child not reaped"

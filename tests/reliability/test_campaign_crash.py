@@ -17,6 +17,9 @@ from reliability_procs import FAST_SIM, GCTL, gctl, write_plan
 from gctl.logfile import read_log
 from gctl.sequencer.plan import load_plan
 from gctl.sequencer.schedule import measurement_blocks, scan_blocks
+from gctl.truth import truth_path
+
+G_TRUE = 6.67430e-11 * 1.01  # the simulated truth: G 1 % above the config's
 
 
 def wait_for_shots(path: Path, n: int, proc: subprocess.Popen[str], timeout_s: float) -> None:
@@ -37,6 +40,7 @@ def test_killed_campaign_is_read_recovered_and_resumed(tmp_path: Path) -> None:
     plan_path = write_plan(tmp_path, total=12000)
     crashed = tmp_path / "crashed.mcap"
     argv = [*GCTL, "campaign", "run", str(plan_path), "--out", str(crashed), *FAST_SIM]
+    argv += ["--truth-set", f"constants.G_m3_kg_s2={G_TRUE!r}"]
     proc = subprocess.Popen(
         [*argv, "--no-progress"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True
     )
@@ -86,7 +90,14 @@ def test_killed_campaign_is_read_recovered_and_resumed(tmp_path: Path) -> None:
     assert len(set(ids)) == len(ids) == sum(planned)
     assert [int((full.shots["block"] == b.index).sum()) for b in full.blocks] == planned
     assert set(log.shots["shot_id"].tolist()) <= set(ids)  # the crashed run's shots, copied
-    assert any(e.message.startswith(f"resumed from {crashed}") for e in full.events)
+    resume = [e.message for e in full.events if e.message.startswith(f"resumed from {crashed}")]
+    assert len(resume) == 1 and "backend embedded-simulator" in resume[0]
+    assert "noise seed 1" in resume[0]  # the crashed run had noise seed 0: fresh noise
+    # the same sealed truth (G 1 % high), never in either log, and recovered by the resumed run
+    assert truth_path(resumed).read_bytes() == truth_path(crashed).read_bytes()
+    assert repr(G_TRUE).encode() not in resumed.read_bytes()
+    g = float(done.stdout.split("relative uncertainty")[0].split("G = ")[1].split("(")[0]) * 1e-11
+    assert abs(g / G_TRUE - 1) < 0.003  # 1 % from the config's G, ~250 ppm uncertainty
 
 
 def _parent(pid: str) -> int:

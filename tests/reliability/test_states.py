@@ -1,4 +1,6 @@
-"""The run state machine: every transition of the table allowed, every other one refused."""
+"""The run state machine: every allowed transition of the specification (docs/architecture.md,
+the diagram in gctl.sequencer.states) goes through and is reported, every other one is refused.
+The expectation is written out here, not read from the table under test."""
 
 from __future__ import annotations
 
@@ -24,6 +26,17 @@ PATHS: dict[RunState, list[RunState]] = {
     "aborted": ["aborted"],
     "failed": ["validating", "failed"],
 }
+# The specification: the states each state may move to (everything else is illegal).
+ALLOWED: dict[RunState, set[RunState]] = {
+    "idle": {"validating", "aborted"},  # checking the plan, or given up before
+    "validating": {"running", "failed", "aborted"},  # plan refused: failed
+    "running": {"paused", "stopping", "done", "failed"},
+    "paused": {"running", "stopping", "failed"},  # rig back / operator; stop; timeout
+    "stopping": {"aborted", "failed"},  # the shots in flight collected, or a fault meanwhile
+    "done": set(),
+    "aborted": set(),
+    "failed": set(),
+}
 PAIRS = [(a, b) for a in STATES for b in STATES]
 
 
@@ -40,7 +53,7 @@ def machine_in(state: RunState) -> tuple[RunStateMachine, list[tuple[str, str, s
 @pytest.mark.parametrize(("old", "new"), PAIRS, ids=[f"{a}->{b}" for a, b in PAIRS])
 def test_transition(old: RunState, new: RunState) -> None:
     m, seen = machine_in(old)
-    if new in TRANSITIONS[old]:
+    if new in ALLOWED[old]:
         m.to(new, "why")
         assert m.state == new and seen == [(old, new, "why")]
     else:
@@ -49,9 +62,7 @@ def test_transition(old: RunState, new: RunState) -> None:
         assert m.state == old and seen == []
 
 
-def test_table_shape() -> None:
+def test_states_and_terminal_states() -> None:
+    assert set(STATES) == set(ALLOWED)
+    assert {s for s, to in ALLOWED.items() if not to} == TERMINAL
     assert set(TRANSITIONS) == set(STATES)
-    assert all(not TRANSITIONS[s] for s in TERMINAL)
-    # every non-terminal state can fail or be left towards a terminal state
-    assert all(TRANSITIONS[s] for s in set(STATES) - TERMINAL)
-    assert TRANSITIONS["paused"] >= {"running", "stopping", "failed"}

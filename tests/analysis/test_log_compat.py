@@ -1,0 +1,55 @@
+"""Log compatibility: committed logs of every run-start schema version stay readable and
+analysable (docs/protocol.md, "Log records and their versions").
+
+Both logs were taken with ``gctl campaign run`` on the embedded simulator, plan below, noise seed
+11, ``--sim-set table.n_atoms=300 --sim-set table.n_atoms_magnetic=20``: run-start-v1.mcap by
+the code before the structured backend record (command line in the record), run-start-v2.mcap
+after it. The same shots, so the same G: 6.682515835588947e-11 with 729 ppm statistical, as
+analysed when they were recorded (AnalysisSettings below).
+
+    name = "compat"; model_atoms = 300
+    [scan] offsets_hz = [-2.0e6, 0.0, 2.0e6]; shots_per_point = 60
+    [measurement] shots_per_block = 50; total_shots = 800
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from analysis.campaign import analyze_log
+from analysis.gvalue import AnalysisSettings
+from gctl.records import RunStart, run_start_from_json
+
+LOGS = Path(__file__).parents[1] / "data" / "logs"
+SETTINGS = AnalysisSettings(model_atoms=500, budget_atoms=500, systematics=False)
+G_RECORDED = 6.682515835588947e-11
+
+
+@pytest.mark.parametrize("name", ["run-start-v1.mcap", "run-start-v2.mcap"])
+def test_every_version_is_analysable(name: str) -> None:
+    result = analyze_log(LOGS / name, settings=SETTINGS)
+    start = result.log.run_start
+    assert start is not None and start.schema_version == 2  # read as the current record
+    assert start.backend.kind == "embedded-simulator" and start.backend.noise_seed == 11
+    assert result.log.n_shots == 1160 and len(result.scans) == 2
+    assert result.g is not None
+    # the shots fix G to well below its 729 ppm: only the model's round-off may differ
+    assert result.g.G_m3_kg_s2 == pytest.approx(G_RECORDED, rel=1e-9)
+
+
+def test_version_1_run_start_is_migrated() -> None:
+    v1 = (
+        b'{"schema_version":1,"campaign":"c","rig":"sim","endpoint":"tcp/127.0.0.1:7447",'
+        b'"plan_toml":"","plan":{},"apparatus":{},"seeds":{"backend":null,"model":0},'
+        b'"versions":{},"git_revision":null,"argv":["gctl","campaign","run"],'
+        b'"started_unix_s":1.5}'
+    )
+    start = run_start_from_json(v1)
+    assert isinstance(start, RunStart)
+    assert start.backend.kind == "external" and start.endpoint == "tcp/127.0.0.1:7447"
+    assert start.run_id == "v1-1.500000"
+    assert not hasattr(start, "argv")
+    again = run_start_from_json(start.model_dump_json())  # the current version as it is
+    assert again == start

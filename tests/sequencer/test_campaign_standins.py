@@ -1,0 +1,99 @@
+"""The Campaign object and the sequencer in process, behind stand-in ports: what is
+commanded, what is logged (every planned shot once, the run-start and run-stop records), and
+how a failed scan fit, a shot that does not echo its settings and an existing log end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+from standins import FixedPredictor, RecordingLive, StandInRig
+
+from gctl.config import load_apparatus
+from gctl.errors import UserError
+from gctl.logfile import read_log
+from gctl.protocol.messages import ShotResult
+from gctl.records import BackendInfo
+from gctl.sequencer.campaign import Campaign
+from gctl.sequencer.plan import load_plan
+from gctl.sequencer.ports import Ports
+
+PLAN = [
+    "rig=standin",
+    "scan.offsets_hz=[-1e6, 0.0, 1e6]",
+    "scan.shots_per_point=10",
+    "measurement.shots_per_block=20",
+    "measurement.total_shots=160",  # 8 blocks: FCCF FCCF
+]
+PREDICTED = {"close": -17e6, "far": 53e6}
+FITTED = {"close": -16.9e6, "far": 53.1e6}
+
+
+def campaign(rig: StandInRig, live: RecordingLive, plan_overrides: list[str] = ()) -> Campaign:
+    plan, text = load_plan(None, [*PLAN, *plan_overrides])
+    return Campaign(
+        rig,
+        plan,
+        load_apparatus(None),
+        Ports(FixedPredictor(PREDICTED), live),
+        BackendInfo(kind="external", endpoint="tcp/127.0.0.1:1"),
+        plan_text=text,
+        run_id="run-1",
+    )
+
+
+def test_scans_then_measurement_at_the_fitted_detunings(tmp_path: Path) -> None:
+    rig, live = StandInRig(), RecordingLive(FITTED)
+    c = campaign(rig, live)
+    assert c.prepare().n_shots == 2 * 3 * 10 + 160
+    assert live.warmed
+    outcome = c.run(tmp_path / "run.mcap")
+    assert outcome.status == "completed", outcome.message
+    for position in ("close", "far"):
+        scan = [PREDICTED[position] + off for off in (-1e6, 0.0, 1e6)]
+        measured = rig.detunings(position)
+        assert measured[:3] == pytest.approx(scan)
+        assert measured[3:] == pytest.approx([FITTED[position]] * (len(measured) - 3))
+    assert [p for _, p, _ in live.scan_points] == ["close"] * 3 + ["far"] * 3
+    letters = {"close": "C", "far": "F"}
+    assert "".join(letters[p] for _, p, _ in live.blocks) == "FCCFFCCF"
+    assert [n for _, _, n in live.blocks] == [20] * 8
+    log = read_log(tmp_path / "run.mcap")
+    assert log.run_start is not None and log.run_start.run_id == "run-1"
+    assert log.run_start.backend.kind == "external"
+    assert log.run_stop is not None and log.run_stop.status == "completed"
+    assert log.n_shots == 220 == len(set(log.shots["shot_id"].tolist()))
+    assert [s.delta_nu0_hz for s in log.scans] == [FITTED["close"], FITTED["far"]]
+
+
+def test_a_failed_scan_fit_faults_before_the_measurement(tmp_path: Path) -> None:
+    rig, live = StandInRig(), RecordingLive(FITTED, fail_scan=True)
+    c = campaign(rig, live)
+    c.prepare()
+    outcome = c.run(tmp_path / "run.mcap")
+    assert outcome.status == "fault" and "stand-in refuses" in outcome.message
+    assert live.blocks == []
+    log = read_log(tmp_path / "run.mcap")
+    assert log.run_stop is not None and log.run_stop.status == "fault"
+    assert log.n_shots == 3 * 10  # the close scan only
+
+
+def test_a_shot_that_does_not_echo_its_settings_faults(tmp_path: Path) -> None:
+    def far_always(shot: ShotResult) -> ShotResult:
+        return shot.model_copy(update={"mass_position": "far"})
+
+    c = campaign(StandInRig(far_always), RecordingLive(FITTED))
+    c.prepare()
+    outcome = c.run(tmp_path / "run.mcap")
+    assert outcome.status == "fault"
+    assert "taken at far" in outcome.message and "expected close" in outcome.message
+
+
+def test_an_existing_log_is_never_overwritten(tmp_path: Path) -> None:
+    out = tmp_path / "run.mcap"
+    out.write_bytes(b"an earlier campaign")
+    c = campaign(StandInRig(), RecordingLive(FITTED))
+    c.prepare()
+    with pytest.raises(UserError, match="never overwritten"):
+        c.run(out)
+    assert out.read_bytes() == b"an earlier campaign"
