@@ -1,5 +1,5 @@
 """Log compatibility: committed logs of every run-start schema version stay readable and
-analysable (docs/protocol.md, "Log records and their versions").
+analysable (docs/architecture.md, "Log").
 
 Both logs were taken with ``gctl campaign run`` on the embedded simulator, plan below, noise seed
 11, ``--sim-set table.n_atoms=300 --sim-set table.n_atoms_magnetic=20``: run-start-v1.mcap by
