@@ -8,8 +8,8 @@ Topics: /run/start, /run/state (run state transitions), /run/stop, /shots (ShotR
 reading, taken by the sequencer).
 
 A record whose fields change gets the next ``schema_version``; ``decode`` reads every earlier
-version, upgraded (``UPGRADES``), so old logs stay readable: RunStart 1 (before the device
-registry) is read as 2 with the four built-in devices.
+version, upgraded step by step (``UPGRADES``), so old logs stay readable: RunStart 1 and 2
+(before the device registry) are read as 3, with the four built-in devices.
 """
 
 from __future__ import annotations
@@ -74,26 +74,54 @@ def registered_devices() -> list[DeviceInfo]:
     return [DeviceInfo.of(spec) for spec in REGISTRY]
 
 
+BackendKind = Literal["embedded-simulator", "external"]
+
+
+class BackendInfo(Message):
+    """What the sequencer ran against: an embedded simulator it started itself, or a rig
+    already running at ``endpoint`` (simulated or real). Never the simulated truth: that is in
+    the sealed truth record beside the log (gctl.truth), committed here by a salted digest."""
+
+    kind: BackendKind
+    endpoint: str = Field(description="Zenoh endpoint the sequencer used")
+    noise_seed: int | None = Field(None, ge=0, description="embedded simulator's noise seed")
+    simulator: dict[str, Any] | None = Field(
+        None, description="embedded simulator's resolved settings (sim_backend.config)"
+    )
+    sim_overrides: list[str] = Field(
+        default_factory=list, description="the simulator overrides as given (--sim-set)"
+    )
+    truth_sha256: str | None = Field(
+        None, description="SHA-256 of the sealed truth record (embedded simulator)"
+    )
+
+
 class RunStart(Message):
     """Everything needed to reproduce and analyse the run (first message of the log).
-    Version 2 added ``devices``."""
 
-    schema_version: Literal[2] = 2  # type: ignore[assignment]
+    Version 3 (this one): the registered ``devices``. Version 2 added ``run_id`` and the
+    structured ``backend`` and dropped the command line (version 1: ``argv``, ``endpoint``).
+    Earlier versions are read through ``decode`` (``run_start_from_json``)."""
 
+    schema_version: Literal[3] = 3  # type: ignore[assignment]  # records version apart
+    run_id: str = Field(min_length=1, max_length=64)
     campaign: str
     rig: str
-    endpoint: str = Field(description="Zenoh endpoint the sequencer used")
+    backend: BackendInfo
     plan_toml: str = Field(description="the plan file as given (raw text)")
     plan: dict[str, Any] = Field(description="the resolved, validated plan")
     apparatus: dict[str, Any] = Field(description="resolved apparatus config (analysis side)")
     seeds: dict[str, int | None]
     versions: dict[str, str]
     git_revision: str | None
-    argv: list[str]
     started_unix_s: Finite
     devices: list[DeviceInfo] = Field(
         default_factory=registered_devices, description="the devices registered at the start"
     )
+
+    @property
+    def endpoint(self) -> str:
+        return self.backend.endpoint
 
 
 RunStatus = Literal["completed", "interrupted", "fault"]
@@ -164,16 +192,33 @@ class CommandError(Message):
 
 
 def _run_start_v1(record: dict[str, Any]) -> dict[str, Any]:
-    """RunStart 1 -> 2: a rig before the registry had the four built-in devices."""
+    """RunStart 1 -> 2: the backend read from the seeds (an embedded simulator had a backend
+    seed), the run id derived from the start time, the command line dropped."""
+    record = dict(record)
+    seed = (record.get("seeds") or {}).get("backend")
+    record["backend"] = {
+        "kind": "embedded-simulator" if seed is not None else "external",
+        "endpoint": record.pop("endpoint", ""),
+        "noise_seed": seed,
+    }
+    record.pop("argv", None)
+    record["run_id"] = f"v1-{record.get('started_unix_s', 0):.6f}"
+    return {**record, "schema_version": 2}
+
+
+def _run_start_v2(record: dict[str, Any]) -> dict[str, Any]:
+    """RunStart 2 -> 3: a rig before the device registry had the four built-in devices."""
     devices = [DeviceInfo.of(spec).model_dump(mode="json") for spec in BUILTIN]
-    return {**record, "schema_version": 2, "devices": devices}
+    return {**record, "schema_version": 3, "devices": devices}
 
 
 Upgrade = Callable[[dict[str, Any]], dict[str, Any]]
-UPGRADES: dict[type[Message], dict[int, Upgrade]] = {RunStart: {1: _run_start_v1}}
+UPGRADES: dict[type[Message], dict[int, Upgrade]] = {
+    RunStart: {1: _run_start_v1, 2: _run_start_v2},
+}
 
 
-def decode(model: type[M], data: bytes) -> M:
+def decode(model: type[M], data: bytes | str) -> M:
     """A logged ``model`` record of any version it had (an older one upgraded step by step);
     ValidationError if it is not one."""
     upgrades = UPGRADES.get(model)
@@ -185,8 +230,13 @@ def decode(model: type[M], data: bytes) -> M:
         if isinstance(record, dict) and record.get("schema_version") in upgrades:
             while record.get("schema_version") in upgrades:
                 record = upgrades[record["schema_version"]](record)
-            data = json.dumps(record).encode()
+            data = json.dumps(record)
     return model.model_validate_json(data)
+
+
+def run_start_from_json(data: bytes | str) -> RunStart:
+    """A /run/start record of any version, as the current RunStart."""
+    return decode(RunStart, data)
 
 
 def topic_model(topic: str) -> type[Message] | None:

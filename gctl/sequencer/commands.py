@@ -6,10 +6,11 @@ acknowledged (blocks that keep the mass, detuning or coils send nothing); ``forg
 next ``ensure`` command everything again (after a pause: a restarted driver holds defaults).
 A refused command (``RequestError``) or one nobody answered (``NoReplyError``) is logged on
 /errors as a ``CommandError`` and raised. ``echo_mismatches`` compares a shot with the settings
-acknowledged (gctl.protocol.echo). ``read_sensors`` reads the registered read-only devices that
-are read at that moment (``DeviceSpec.read_every``: per block or after every shot) and logs each
-reading on /<device>/reading; a failed read is logged on /errors and the run goes on (a sensor
-node that leaves is noticed by its liveliness token, like any node).
+acknowledged (gctl.protocol.echo). ``rig_limits`` fetches the limits the plan is checked
+against. ``read_sensors`` reads the registered read-only devices that are read at that moment
+(``DeviceSpec.read_every``: per block or after every shot) and logs each reading on
+/<device>/reading; a failed read is logged on /errors and the run goes on (a sensor node that
+leaves is noticed by its liveliness token, like any node).
 """
 
 from __future__ import annotations
@@ -18,18 +19,25 @@ from collections.abc import Callable, Iterable
 from typing import Any
 
 from gctl import records
-from gctl.protocol.client import BadReplyError, NoReplyError, RequestError, RigClient
+from gctl.limits import Limits
+from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
 from gctl.protocol.devices import DeviceSpec, L, R, ReadEvery, S
 from gctl.protocol.echo import echo_mismatches
 from gctl.protocol.messages import Empty, Message, ShotResult, ShotTrigger
+from gctl.sequencer.ports import Rig
 
 Write = Callable[[str, Message], None]  # (topic, message): into the run's log
+
+
+def rig_limits(rig: Rig) -> dict[str, Limits]:
+    """The limits of every device of ``rig`` that has limits, by device name."""
+    return {d.name: rig.limits(d) for d in rig.devices if d.limits is not None}
 
 
 class DeviceCommands:
     """The commands sent to one rig and the acknowledgements it gave."""
 
-    def __init__(self, rig: RigClient, write: Write) -> None:
+    def __init__(self, rig: Rig, write: Write) -> None:
         self.rig = rig
         self._write = write
         self._acks: dict[str, Message] = {}

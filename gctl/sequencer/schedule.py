@@ -1,5 +1,5 @@
 """Expand a plan into blocks and the settings each commands, check them against the rig's
-limits (fetched from every registered device that has limits), estimate the cost."""
+limits (of every registered device that has limits), estimate the cost."""
 
 from __future__ import annotations
 
@@ -11,7 +11,6 @@ from typing import Any
 from gctl.config.schema import ApparatusConfig
 from gctl.limits import LimitError, Limits
 from gctl.protocol.apparatus import coil_settings
-from gctl.protocol.client import RigClient
 from gctl.protocol.devices import COILS, RAMAN, SOURCE_MASS, DeviceSpec
 from gctl.protocol.messages import Message, RamanSettings, SourceMassSettings
 from gctl.sequencer.plan import LETTERS, CampaignPlan, Position
@@ -100,11 +99,6 @@ def block_settings(
         (SOURCE_MASS, SourceMassSettings(position=block.position)),
         (RAMAN, raman),
     ]
-
-
-def rig_limits(rig: RigClient) -> dict[str, Limits]:
-    """The limits of every device of ``rig`` that has limits, by device name."""
-    return {d.name: rig.limits(d) for d in rig.devices if d.limits is not None}
 
 
 def check_plan(

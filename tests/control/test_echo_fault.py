@@ -13,10 +13,10 @@ from gctl.config import load_apparatus
 from gctl.drivers.kit import DriverNode, ShotDriver
 from gctl.protocol.messages import ShotResult, ShotTrigger
 from gctl.protocol.transport import free_tcp_endpoint, open_session
-from gctl.recorder import Recorder
+from gctl.records import BackendInfo
+from gctl.sequencer.campaign import Campaign
 from gctl.sequencer.plan import load_plan
-from gctl.sequencer.predict import Predictions
-from gctl.sequencer.runner import Sequencer
+from gctl.wiring import analysis_ports, zenoh_rig
 from sim_backend.config import SimulatorConfig
 from sim_backend.devices import SimCoils, SimRaman, SimSourceMass
 
@@ -68,11 +68,12 @@ def test_a_shot_with_other_settings_faults_the_run(lying_rig: str, tmp_path: Pat
     plan, _ = load_plan(
         None, ["scan.enabled=false", "measurement.total_shots=40", "model_atoms=200"]
     )
+    backend = BackendInfo(kind="external", endpoint=lying_rig)
     with open_session(connect=[lying_rig]) as session:
-        seq = Sequencer(session, plan, cfg, Predictions(cfg, 200, 0), threading.Event())
-        seq.prepare(timeout_s=10)
-        with Recorder(tmp_path / "lying.mcap") as rec:
-            outcome = seq.run(rec)
+        rig = zenoh_rig(session, plan)
+        c = Campaign(rig, plan, cfg, analysis_ports(plan, cfg), backend)
+        c.prepare(timeout_s=10)
+        outcome = c.run(tmp_path / "lying.mcap")
     short_a = cfg.coils.short.current_a
     assert outcome.status == "fault"
     assert outcome.message.endswith(

@@ -12,10 +12,10 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import zenoh
 from pydantic import Field
 
 from gctl.backend_process import BackendProcess
-from gctl.cli.campaign import _run_start, _run_stop
 from gctl.config import load_apparatus
 from gctl.conformance import check_device, check_rig
 from gctl.drivers.kit import DriverNode, SensorDriver
@@ -24,11 +24,10 @@ from gctl.protocol.client import NoReplyError
 from gctl.protocol.devices import DeviceSpec, ReadEvery, register, unregister
 from gctl.protocol.messages import Finite, Message
 from gctl.protocol.transport import open_session
-from gctl.recorder import Recorder
-from gctl.records import RUN_START, RUN_STOP
+from gctl.records import BackendInfo
+from gctl.sequencer.campaign import Campaign
 from gctl.sequencer.plan import load_plan
-from gctl.sequencer.predict import Predictions
-from gctl.sequencer.runner import Sequencer
+from gctl.wiring import analysis_ports, zenoh_rig
 
 PLAN = [
     "scan.enabled=false",
@@ -85,19 +84,12 @@ def thermometer(
         unregister(spec.name)
 
 
-def run_campaign(endpoint: str, out: Path) -> Sequencer:
+def campaign(session: zenoh.Session, endpoint: str) -> Campaign:
     cfg = load_apparatus(None, None, [])
     plan, plan_text = load_plan(None, PLAN)
-    predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
-    with open_session(connect=[endpoint]) as session:
-        seq = Sequencer(session, plan, cfg, predictions, threading.Event())
-        seq.prepare(timeout_s=10)
-        with Recorder(out) as rec:
-            rec.write(RUN_START, _run_start(plan, plan_text, cfg, endpoint, True))
-            outcome = seq.run(rec)
-            rec.write(RUN_STOP, _run_stop(outcome))
-    assert outcome.status == "completed", outcome.message
-    return seq
+    backend = BackendInfo(kind="external", endpoint=endpoint)
+    rig = zenoh_rig(session, plan)
+    return Campaign(rig, plan, cfg, analysis_ports(plan, cfg), backend, plan_text=plan_text)
 
 
 def test_a_new_sensor_is_read_logged_and_checked(
@@ -107,7 +99,11 @@ def test_a_new_sensor_is_read_logged_and_checked(
 ) -> None:
     endpoint, _ = backend
     spec, driver = thermometer
-    run_campaign(endpoint, tmp_path / "thermo.mcap")
+    with open_session(connect=[endpoint]) as session:
+        c = campaign(session, endpoint)
+        c.prepare(timeout_s=10)
+        outcome = c.run(tmp_path / "thermo.mcap")
+    assert outcome.status == "completed", outcome.message
     log = read_log(tmp_path / "thermo.mcap")
     assert log.run_start is not None
     assert [d.read_every for d in log.run_start.devices if d.name == spec.name] == [spec.read_every]
@@ -142,13 +138,10 @@ def test_a_registered_device_nobody_serves_stops_the_run_first(
     endpoint, _ = backend
     spec = register(thermometer_spec("block"))
     try:
-        cfg = load_apparatus(None, None, [])
-        plan, _ = load_plan(None, PLAN)
-        predictions = Predictions(cfg, plan.model_atoms, plan.model_seed)
         with open_session(connect=[endpoint]) as session:
-            seq = Sequencer(session, plan, cfg, predictions, threading.Event())
+            c = campaign(session, endpoint)
             with pytest.raises(NoReplyError, match=f"no node serves {spec.name}$"):
-                seq.prepare(timeout_s=0.5)
-            assert seq.state == "failed"
+                c.prepare(timeout_s=0.5)
+            assert c.sequencer.state == "failed"
     finally:
         unregister(spec.name)

@@ -61,16 +61,16 @@ def write_example(path: Path, n: int) -> None:
         rec.write(
             records.RUN_START,
             records.RunStart(
+                run_id="test-run",
                 campaign="t",
                 rig="sim",
-                endpoint="tcp/127.0.0.1:1",
+                backend=records.BackendInfo(kind="external", endpoint="tcp/127.0.0.1:1"),
                 plan_toml="",
                 plan={},
                 apparatus={"name": "x"},
                 seeds={"backend": 1},
                 versions={"gctl": "0"},
                 git_revision=None,
-                argv=[],
                 started_unix_s=1.0,
             ),
         )
@@ -215,30 +215,31 @@ def test_readings_read_back_generically(tmp_path: Path) -> None:
     assert readings["block"].tolist() == [-1, 3, 3, 3]
     assert readings["after_shot_id"].tolist() == [-1, 0, 1, 2]
     assert abs(readings["t_unix_s"][0] - time.time()) < 60
-    with Recorder(path) as rec:
+    bad = path.with_name("bad.mcap")
+    with Recorder(bad) as rec:
         rec.write(records.SHOTS, shot(0))
         rec.write_json(tilt, Tilt, b"[1, 2]")
     with pytest.raises(LogError, match="/tiltmeter/reading message is not a JSON object"):
-        read_log(path)
+        read_log(bad)
 
 
 def test_old_run_start_records_are_read(tmp_path: Path) -> None:
-    """RunStart 1 (logs from before the device registry) reads as 2 with the built-in devices;
-    a version from the future is not read."""
-    path = tmp_path / "v1.mcap"
+    """RunStart 2 (logs from before the device registry) reads as 3 with the built-in devices
+    (version 1: tests/analysis/test_log_compat.py); a version from the future is not read."""
+    path = tmp_path / "now.mcap"
     write_example(path, 4)
-    v1 = path.with_name("old.mcap")
-    with path.open("rb") as f, Recorder(v1) as rec:
+    old = path.with_name("v2.mcap")
+    with path.open("rb") as f, Recorder(old) as rec:
         for topic, data, log_time, publish_time in iter_log(f):
             if topic == records.RUN_START:
                 record = json.loads(data)
                 del record["devices"]
-                data = json.dumps({**record, "schema_version": 1}).encode()
+                data = json.dumps({**record, "schema_version": 2}).encode()
             rec.write_json(topic, records.RunStart, data, publish_time, log_time)
-    start = read_log(v1).run_start
-    assert start is not None and start.schema_version == 2
+    start = read_log(old).run_start
+    assert start is not None and start.schema_version == 3
     assert [d.name for d in start.devices] == ["raman", "source_mass", "coils", "shot"]
     assert start.devices[1].echo == {"position": "mass_position"}
     assert read_log(path).run_start == start  # written now, with the same (built-in) devices
     with pytest.raises(ValidationError, match="schema_version"):
-        records.decode(records.RunStart, json.dumps({**record, "schema_version": 3}).encode())
+        records.decode(records.RunStart, json.dumps({**record, "schema_version": 4}))

@@ -138,6 +138,15 @@ MODELS: dict[str, type[Message]] = {
     "shot": ShotTrigger,
 }
 ERROR = {"schema_version": 1, "code": "limit", "message": "too far", "limit": "raman.detuning_hz"}
+BACKEND = {
+    "schema_version": 1,
+    "kind": "embedded-simulator",
+    "endpoint": "tcp/127.0.0.1:7447",
+    "noise_seed": 1,
+    "simulator": {"table": {"n_atoms": 300}},
+    "sim_overrides": ["table.n_atoms=300"],
+    "truth_sha256": "0" * 64,
+}
 DEVICE = {
     "schema_version": 1,
     "name": "thermometer",
@@ -173,20 +182,21 @@ EXAMPLES: dict[type[Message], dict[str, Any]] = {
     ErrorReply: ERROR,
     Empty: {"schema_version": 1},
     records.RunStart: {
-        "schema_version": 2,
+        "schema_version": 3,
+        "run_id": "20261215T083000Z-0123abcd",
         "campaign": "c",
         "rig": "sim",
-        "endpoint": "tcp/127.0.0.1:7447",
+        "backend": BACKEND,
         "plan_toml": "name = 'c'",
         "plan": {"name": "c", "window": 32},
         "apparatus": {"name": "config1"},
         "seeds": {"backend": 1, "model": None},
         "versions": {"gctl": "0.1.0"},
         "git_revision": None,
-        "argv": ["gctl", "campaign", "run"],
         "started_unix_s": 1.7e9,
         "devices": [DEVICE],
     },
+    records.BackendInfo: BACKEND,
     records.DeviceInfo: DEVICE,
     records.RunStop: {
         "schema_version": 1,
