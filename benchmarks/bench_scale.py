@@ -41,13 +41,13 @@ from pathlib import Path
 import psutil  # installed with distributed (its nannies use it)
 import pyarrow.parquet as pq
 
+from analysis.executor import PoolExecutor, import_modules, make_executor
 from analysis.model.montecarlo import model_for
 from analysis.model.paper_study import SensitivitiesPlan
 from gctl.cli.model_studies import PRELOAD, run_tables
 from gctl.config import load_apparatus
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
-from gctl.executor import PoolExecutor, import_modules, make_executor
 
 GCTL = str(Path(sys.executable).with_name("gctl"))
 AXES = (

@@ -16,6 +16,7 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+from analysis.executor import Executor, InlineExecutor, Job, Progress
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.coil_optimize import (
     LengthOptimum,
@@ -39,7 +40,6 @@ from analysis.model.sensitivity import SensitivityStudy, StudyPlan
 from analysis.model.table_files import plot_sensitivities, write_table
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
-from gctl.executor import Executor, InlineExecutor, Job, Progress
 
 
 def with_z0(cfg: ApparatusConfig, z0_m: float) -> ApparatusConfig:

@@ -7,7 +7,7 @@ runs of a parameter differ only by the parameter and the sampling noise of max-m
 cancels. Repetition k draws from ``SeedSequence(seed).spawn(n_seeds)[k]``.
 
 The study is split into jobs, one per (parameter, repetition) (``StudyPlan``), that run on any
-``gctl.executor.Executor``: a job carries its config as JSON (the worker's model is cached per
+``analysis.executor.Executor``: a job carries its config as JSON (the worker's model is cached per
 process, ``montecarlo.model_for``) and its repetition's SeedSequence, so the figures do not
 depend on the executor or the number of workers. Cloud phases are cached per process, so runs
 whose cloud is unchanged (the upper cloud while z_dw varies, the centre run of every parameter)
@@ -35,6 +35,7 @@ from functools import partial
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.executor import Executor, InlineExecutor, Job, Progress
 from analysis.model.apparatus import ApparatusModel, Cloud
 from analysis.model.montecarlo import (
     CloudPhases,
@@ -49,7 +50,6 @@ from analysis.model.montecarlo import (
 )
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import Clouds
-from gctl.executor import Executor, InlineExecutor, Job, Progress
 
 Array = NDArray[np.float64]
 PHASES_PER_PROCESS = 256  # cached cloud phases (~25 kB each at 1000 atoms)

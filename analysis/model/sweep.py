@@ -25,6 +25,7 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.executor import Job
 from analysis.model.montecarlo import (
     Sampling,
     model_for,
@@ -34,7 +35,6 @@ from analysis.model.montecarlo import (
 )
 from gctl.config.loader import apply_overrides, validate
 from gctl.config.schema import ApparatusConfig
-from gctl.executor import Job
 
 Array = NDArray[np.float64]
 Design = Literal["factorial", "lhs"]

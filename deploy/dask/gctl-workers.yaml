@@ -1,4 +1,4 @@
-# Dask settings for workers that run gctl's Monte Carlo jobs (gctl.executor.WORKER_CONFIG applies
+# Dask settings for workers that run gctl's Monte Carlo jobs (analysis.executor.WORKER_CONFIG applies
 # the same to the LocalCluster that `--executor dask-local` starts). Use it with
 #   DASK_CONFIG=deploy/dask .venv/bin/dask worker tcp://HOST:8786 ...
 distributed:

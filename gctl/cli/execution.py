@@ -1,5 +1,5 @@
 """Execution options shared by the Monte Carlo commands: --executor, --workers, --scheduler,
-and a progress bar fed by job completions (gctl.executor)."""
+and a progress bar fed by job completions (analysis.executor)."""
 
 from __future__ import annotations
 
@@ -35,7 +35,7 @@ def add_executor_options(p: argparse.ArgumentParser) -> None:
 def executor_from_args(args: argparse.Namespace, preload: Sequence[str] = ()) -> Iterator[Any]:
     """The executor of --executor/--workers/--scheduler (local workers import ``preload`` as
     they start), shut down on every exit path."""
-    from gctl.executor import make_executor
+    from analysis.executor import make_executor
 
     if args.workers is not None and args.workers < 1:
         raise UserError(f"--workers must be >= 1 (got {args.workers})")
@@ -51,7 +51,7 @@ def executor_from_args(args: argparse.Namespace, preload: Sequence[str] = ()) ->
 
 @contextmanager
 def progress_bar(desc: str) -> Iterator[Any]:
-    """A tqdm bar on stderr fed by ``progress(done, total)`` (gctl.executor.Progress)."""
+    """A tqdm bar on stderr fed by ``progress(done, total)`` (analysis.executor.Progress)."""
     from tqdm import tqdm
 
     with tqdm(desc=desc, file=sys.stderr, unit="job") as bar:

@@ -1,5 +1,5 @@
 """`gctl model optimize | tables | paper-report | sweep`: the paper's optimizations and Monte
-Carlo studies, on a local process pool or a Dask cluster (gctl.executor).
+Carlo studies, on a local process pool or a Dask cluster (analysis.executor).
 
 Registered by gctl.cli.model (``register(msub)``); heavy imports happen inside the commands.
 """

@@ -1,5 +1,5 @@
 """`gctl model sweep`: Phi_r (and Phi_B) over a factorial or Latin-hypercube design of config
-fields, written as resumable Parquet fragments (analysis.model.sweep, gctl.fragments)."""
+fields, written as resumable Parquet fragments (analysis.model.sweep, analysis.fragments)."""
 
 from __future__ import annotations
 
@@ -55,8 +55,8 @@ def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
 
 
 def cmd_sweep(args: argparse.Namespace) -> int:
+    from analysis.fragments import FragmentStore, ManifestMismatchError
     from analysis.model.sweep import Axis, Sweep, SweepSettings
-    from gctl.fragments import FragmentStore, ManifestMismatchError
 
     cfg = apparatus_from_args(args)
     try:

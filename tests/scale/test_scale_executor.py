@@ -3,6 +3,7 @@ LocalCluster (sensitivity tables and sweeps); job order, progress, and clean shu
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from functools import partial
 from pathlib import Path
@@ -12,11 +13,11 @@ import numpy as np
 import pytest
 import yaml
 
+from analysis.executor import WORKER_CONFIG, DaskExecutor, Executor, InlineExecutor, PoolExecutor
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.paper_study import Sensitivities, sensitivities
 from analysis.model.sweep import Axis, Sweep, SweepSettings
 from gctl.config.montecarlo import MonteCarloSettings
-from gctl.executor import WORKER_CONFIG, DaskExecutor, Executor, InlineExecutor, PoolExecutor
 
 SETTINGS = MonteCarloSettings(n_atoms=60, n_seeds=2)
 
@@ -109,10 +110,10 @@ def test_pool_with_and_without_a_fork_server(
     none (Windows); either way they run the jobs, import their preload and see the parent's
     environment as the pool starts (the fork server, started by an earlier pool, has an older
     one)."""
-    import gctl.executor
+    import analysis.executor
 
     if not fork_server:
-        monkeypatch.setattr(gctl.executor, "get_all_start_methods", lambda: ["spawn"])
+        monkeypatch.setattr(analysis.executor, "get_all_start_methods", lambda: ["spawn"])
     monkeypatch.setenv("GCTL_TEST_POOL_ENV", f"set after the first pool {fork_server}")
     with PoolExecutor(2, preload=("wave",)) as ex:
         method = ex._pool._mp_context.get_start_method()
@@ -121,6 +122,20 @@ def test_pool_with_and_without_a_fork_server(
         assert all(loaded for _, loaded in ex.map([partial(_module_loaded, "wave")] * 4))
         env = ex.map([partial(_env, "GCTL_TEST_POOL_ENV")] * 4)
         assert env == [f"set after the first pool {fork_server}"] * 4
+
+
+def test_cpu_count_with_and_without_an_affinity_set(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The affinity set where the OS has one (Linux); every CPU where it has none (Windows,
+    macOS), and at least one if even that is unknown."""
+    import analysis.executor
+
+    monkeypatch.setattr(os, "sched_getaffinity", lambda pid: {0, 3}, raising=False)
+    monkeypatch.setattr(os, "cpu_count", lambda: 8)
+    assert analysis.executor.cpu_count() == 2
+    monkeypatch.delattr(os, "sched_getaffinity", raising=False)
+    assert analysis.executor.cpu_count() == 8
+    monkeypatch.setattr(os, "cpu_count", lambda: None)
+    assert analysis.executor.cpu_count() == 1
 
 
 def _figures_bytes(s: Sensitivities) -> bytes:

@@ -15,7 +15,7 @@ from proc_utils import children
 
 HOLDER = """
 import sys, time
-from gctl.executor import make_executor
+from analysis.executor import make_executor
 if __name__ == "__main__":
     with make_executor(sys.argv[1], 2) as ex:
         ex.wait_ready()

@@ -13,10 +13,10 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from analysis.executor import InlineExecutor
+from analysis.fragments import FragmentStore, ManifestMismatchError
 from analysis.model.sweep import Axis, Sweep, SweepSettings, factorial, latin_hypercube
 from gctl.config import ApparatusConfig
-from gctl.executor import InlineExecutor
-from gctl.fragments import FragmentStore, ManifestMismatchError
 
 GCTL = str(Path(sys.executable).with_name("gctl"))
 

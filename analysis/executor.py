@@ -46,8 +46,11 @@ ExecutorKind = Literal["local", "dask-local"]
 
 
 def cpu_count() -> int:
-    """CPUs this process may run on."""
-    return len(os.sched_getaffinity(0))
+    """CPUs this process may run on: its affinity set where the OS has one (Linux), else
+    every CPU of the machine (``os.sched_getaffinity`` is missing on Windows and macOS)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def run_batch(jobs: Sequence[Job[R]]) -> list[R]:
