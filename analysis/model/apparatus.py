@@ -3,6 +3,10 @@
 ``ApparatusModel(cfg)`` holds the derived constants (k_eff, recoil, quadrature) and one gravity
 field per source-mass position (built on first use). Per-atom phases follow the sign convention
 of interferometer.py; a gradiometer phase is upper-cloud mean minus lower-cloud mean.
+
+This is where the config meets the physics: the modules below (trajectories, geometry, gravity,
+magnetic, ...) take plain numbers, arrays and their own small dataclasses, and the functions
+here (``timing_of``, ``cylinders_at``, ``coil_system``) translate the config into them.
 """
 
 from __future__ import annotations
@@ -17,7 +21,7 @@ from numpy.typing import NDArray
 
 from analysis.model import interferometer, kernels, trajectories
 from analysis.model.fieldmap_cache import cached_build, cached_float
-from analysis.model.geometry import Cylinders, cylinders_at
+from analysis.model.geometry import CylinderGroup, Cylinders, barycentric_shift_m, expand
 from analysis.model.gravity import ExactField, FastField
 from analysis.model.interferometer import (
     compensation_phase_rad,
@@ -25,9 +29,17 @@ from analysis.model.interferometer import (
     potential_phase_rad,
 )
 from analysis.model.kernels import CompiledFieldMap
-from analysis.model.magnetic import zeeman_phase_rad
+from analysis.model.magnetic import CoilSystem, SolenoidCoil, zeeman_phase_rad
 from analysis.model.trajectories import Atoms, Quadrature, Timing, apogee_height, mean_height_at
-from gctl.config.schema import ApparatusConfig, Clouds, Coils
+from gctl.config.schema import (
+    ApparatusConfig,
+    Clouds,
+    Coils,
+    Element,
+    MassPosition,
+    Solenoid,
+    SourceMass,
+)
 
 Array = NDArray[np.float64]
 Cloud = Literal["upper", "lower"]
@@ -39,6 +51,59 @@ CHECK_CODE = (sys.modules[__name__], interferometer, kernels, trajectories)
 
 # Order of the standard-normal rows used to draw a cloud (common random numbers rely on it).
 NORMAL_ROWS = ("x", "y", "z", "vx", "vy", "vz")
+
+
+def timing_of(cfg: ApparatusConfig) -> Timing:
+    """T, g and the signed recoil v_rec = k_sign hbar k_eff / m of the config."""
+    c, i = cfg.constants, cfg.interferometer
+    v_rec_m_s = i.k_sign * c.hbar_J_s * cfg.k_eff_rad_m / c.m_atom_kg
+    return Timing(i.T_s, cfg.environment.g_m_s2, v_rec_m_s)
+
+
+def cylinder_group(el: Element) -> CylinderGroup:
+    """One config element as a geometry.CylinderGroup (a cavity: negative density)."""
+    offsets = el.density_offsets_rel
+    return CylinderGroup(
+        radius_outer_m=el.radius_outer_m,
+        radius_inner_m=el.radius_inner_m,
+        height_m=el.height_m,
+        density_kg_m3=el.density_kg_m3 * (-1.0 if el.subtract else 1.0),
+        x_m=el.x_m,
+        y_m=el.y_m,
+        z_m=el.z_m,
+        n_z=el.n_z,
+        pitch_z_m=el.pitch_z_m,
+        n_phi=el.n_phi,
+        ring_radius_m=el.ring_radius_m,
+        phi0_deg=el.phi0_deg,
+        density_offsets_rel=None if offsets is None else tuple(offsets),
+    )
+
+
+def cylinders_at(source: SourceMass, position: MassPosition) -> Cylinders:
+    """The source mass at a named position, in the source-mass frame (close barycenter = 0,
+    unless the config's ``origin`` is "as_given")."""
+    groups = [cylinder_group(el) for el in source.elements]
+    ox, oy, oz = (0.0, 0.0, 0.0) if source.origin == "as_given" else barycentric_shift_m(groups)
+    return expand(groups).translated(ox + position.dx_m, oy + position.dy_m, oz + position.dz_m)
+
+
+def solenoid_coil(coil: Solenoid) -> SolenoidCoil:
+    """One configured solenoid as magnetic.SolenoidCoil."""
+    return SolenoidCoil.of(
+        coil.length_m, coil.radius_m, coil.turns_per_m, coil.current_a, coil.center_z_m
+    )
+
+
+def coil_system(coils: Coils) -> CoilSystem:
+    """The configured coils as magnetic.CoilSystem (the frame offset stays in the config)."""
+    return CoilSystem(
+        solenoid_coil(coils.bias),
+        solenoid_coil(coils.short),
+        coils.pulse_start_after_pi_s,
+        coils.pulse_duration_s,
+        coils.pulse_enabled,
+    )
 
 
 @dataclass(frozen=True)
@@ -62,7 +127,7 @@ class ApparatusModel:
         i = cfg.interferometer
         self.k_eff_rad_m = cfg.k_eff_rad_m
         self.m_over_hbar_s_m2 = c.m_atom_kg / c.hbar_J_s
-        self.timing = Timing.from_config(cfg)
+        self.timing = timing_of(cfg)
         self.v_rec_m_s = self.timing.v_rec_m_s
         self.quadrature = Quadrature.mach_zehnder(i.T_s, i.quadrature_nodes)
         self._sources: dict[str, GravitySource | None] = {}
@@ -230,8 +295,8 @@ class ApparatusModel:
         return zeeman_phase_rad(
             atoms,
             self.timing,
-            coils,
-            self.cfg.constants,
+            coil_system(coils),
+            self.cfg.constants.zeeman_alpha_hz_g2,
             coils.source_frame_origin_z_m,
             self.cfg.interferometer.quadrature_nodes,
         )

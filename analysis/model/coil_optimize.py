@@ -1,7 +1,7 @@
 """Short-coil design: radius for Phi_B = pi/2, length and position optimizers (paper, Table 4).
 
 All runs are single-particle and on axis, at the nominal cloud starts of the given config
-(analysis.model.magnetic.nominal_magnetic_phase_rad). Coil-frame heights throughout.
+(``nominal_magnetic_phase_rad``). Coil-frame heights throughout.
 
 Position derivatives are central differences with step ``FD_STEP_M``. Error analysis: Phi_B varies
 on the coil scale l_c ~ a ~ 0.03 m, so the truncation error is ~ h^2 |Phi'''| / 6 ~
@@ -17,13 +17,47 @@ from dataclasses import dataclass
 
 from scipy.optimize import brentq, minimize_scalar
 
-from analysis.model.magnetic import nominal_magnetic_phase_rad
+from analysis.model.apparatus import coil_system, timing_of
+from analysis.model.magnetic import gradiometer_magnetic_phase_rad
+from analysis.model.trajectories import Atoms
 from gctl.config.schema import ApparatusConfig, Coils
 
 FD_STEP_M = 1e-6
 PAPER_SHORT_LENGTH_M = 0.230  # Table 4
 PAPER_Z_B_M = -1.373  # Table 4
 TARGET_PHI_B_RAD = 0.5 * math.pi
+
+
+def nominal_atoms(
+    cfg: ApparatusConfig, dz_upper_m: float = 0.0, dz_lower_m: float = 0.0
+) -> tuple[Atoms, Atoms]:
+    """Single on-axis atoms at the nominal cloud starts (source-mass frame): lower at z0, upper
+    at z0 + d, both with v0 (cfg.v0_m_s); optional start-height shifts."""
+    z0 = cfg.interferometer.z0_m
+    upper = Atoms.single(z0 + cfg.interferometer.d_m + dz_upper_m, cfg.v0_m_s)
+    lower = Atoms.single(z0 + dz_lower_m, cfg.v0_m_s)
+    return upper, lower
+
+
+def nominal_magnetic_phase_rad(
+    cfg: ApparatusConfig,
+    coils: Coils | None = None,
+    dz_upper_m: float = 0.0,
+    dz_lower_m: float = 0.0,
+) -> float:
+    """Single-particle on-axis Phi_B (rad) at the nominal cloud starts; ``coils`` overrides
+    cfg.coils (coil studies), ``dz_*`` shift the start heights."""
+    upper, lower = nominal_atoms(cfg, dz_upper_m, dz_lower_m)
+    coils = coils if coils is not None else cfg.coils
+    return gradiometer_magnetic_phase_rad(
+        upper,
+        lower,
+        timing_of(cfg),
+        coil_system(coils),
+        cfg.constants.zeeman_alpha_hz_g2,
+        coils.source_frame_origin_z_m,
+        cfg.interferometer.quadrature_nodes,
+    )
 
 
 def with_short(coils: Coils, **changes: float) -> Coils:

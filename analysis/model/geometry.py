@@ -1,18 +1,18 @@
-"""Source-mass geometry: expand the config's element groups into flat arrays of cylinders.
+"""Source-mass geometry: expand groups of cylinders into flat arrays of cylinders.
 
 Every primitive is a uniform vertical solid cylinder; a hollow cylinder of radii (a, b) is the
 solid cylinder of radius b minus the one of radius a (same density), and a cavity has negative
-density. Coordinates: source-mass frame, z up (see gctl.config.schema).
+density. Coordinates: z up, in the frame the groups are given in (analysis.model.apparatus
+translates the config's elements and puts them in the source-mass frame).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-
-from gctl.config.schema import MassPosition, SourceMass
 
 Array = NDArray[np.float64]
 
@@ -64,21 +64,44 @@ class Cylinders:
         return Cylinders(*(np.concatenate([getattr(p, f) for p in parts]) for f in fields))
 
 
-def expand(source: SourceMass, nominal_density: bool = False) -> Cylinders:
-    """Flatten the element groups into signed solid cylinders, in the config's own frame.
+@dataclass(frozen=True)
+class CylinderGroup:
+    """``n_z`` layers spaced ``pitch_z_m`` from ``z_m`` (center of the lowest copy), each of
+    ``n_phi`` copies of one uniform vertical cylinder on a ring of radius ``ring_radius_m``
+    around (``x_m``, ``y_m``) at azimuths ``phi0_deg + k * 360 / n_phi``; hollow when
+    ``radius_inner_m > 0``. ``density_kg_m3`` is signed (negative: a cavity); copy k = iz * n_phi
+    + iphi has it times ``1 + density_offsets_rel[k]`` when offsets are given."""
+
+    radius_outer_m: float
+    radius_inner_m: float
+    height_m: float
+    density_kg_m3: float
+    x_m: float
+    y_m: float
+    z_m: float
+    n_z: int
+    pitch_z_m: float
+    n_phi: int
+    ring_radius_m: float
+    phi0_deg: float
+    density_offsets_rel: tuple[float, ...] | None = None
+
+
+def expand(groups: Sequence[CylinderGroup], nominal_density: bool = False) -> Cylinders:
+    """Flatten the groups into signed solid cylinders, in the groups' own frame.
 
     With ``nominal_density`` the per-copy density offsets are ignored (used for the barycenter
     that defines the source-mass frame).
     """
     parts: list[Cylinders] = []
-    for el in source.elements:
+    for el in groups:
         iz, iphi = np.meshgrid(np.arange(el.n_z), np.arange(el.n_phi), indexing="ij")
         iz, iphi = iz.ravel(), iphi.ravel()  # copy k = iz * n_phi + iphi
         phi = np.deg2rad(el.phi0_deg) + 2.0 * np.pi * iphi / el.n_phi
         x = el.x_m + el.ring_radius_m * np.cos(phi)
         y = el.y_m + el.ring_radius_m * np.sin(phi)
         z = el.z_m + el.pitch_z_m * iz
-        rho = np.full(iz.shape, el.density_kg_m3 * (-1.0 if el.subtract else 1.0))
+        rho = np.full(iz.shape, el.density_kg_m3)
         if el.density_offsets_rel is not None and not nominal_density:
             rho = rho * (1.0 + np.asarray(el.density_offsets_rel))
         h = np.full(iz.shape, el.height_m)
@@ -88,15 +111,7 @@ def expand(source: SourceMass, nominal_density: bool = False) -> Cylinders:
     return Cylinders.concat(parts)
 
 
-def frame_offset_m(source: SourceMass) -> tuple[float, float, float]:
-    """Shift that takes the config's coordinates to the source-mass frame."""
-    if source.origin == "as_given":
-        return (0.0, 0.0, 0.0)
-    bx, by, bz = expand(source, nominal_density=True).barycenter_m()
+def barycentric_shift_m(groups: Sequence[CylinderGroup]) -> tuple[float, float, float]:
+    """Shift that puts the barycenter of the groups (nominal densities) at the origin."""
+    bx, by, bz = expand(groups, nominal_density=True).barycenter_m()
     return (-bx, -by, -bz)
-
-
-def cylinders_at(source: SourceMass, position: MassPosition) -> Cylinders:
-    """The source mass at a named position, in the source-mass frame (close barycenter = 0)."""
-    ox, oy, oz = frame_offset_m(source)
-    return expand(source).translated(ox + position.dx_m, oy + position.dy_m, oz + position.dz_m)

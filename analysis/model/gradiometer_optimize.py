@@ -29,8 +29,8 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import brentq
 
+from analysis.model.apparatus import cylinders_at
 from analysis.model.fieldmap import FieldMap
-from analysis.model.geometry import cylinders_at
 from analysis.model.gravity import ExactField, Field
 from analysis.model.interferometer import potential_phase_rad
 from analysis.model.paper_tables import GRADIENT_HOMOGENEITY_REL

@@ -3,15 +3,15 @@
 Field seen by an atom at coil-frame position r and time t (paper, "Magnetic fields"):
 
     B(r, t) = B_bias(r) + [theta(t - t_on) - theta(t - t_off)] B_short(r),
-    t_on = T + coils.pulse_start_after_pi_s,  t_off = t_on + coils.pulse_duration_s,
+    t_on = T + pulse_start_after_pi_s,  t_off = t_on + pulse_duration_s,
 
 both ideal finite solenoids (analysis.model.solenoid); the short coil acts on every atom inside its
 field (the upper cloud near its centre, the lower cloud through the fringe field). The window is
 clipped to [T, 2T] (after the last pulse the field no longer changes the phase).
 
 Level shifts (h units) of the mF = 0 clock states: |F=2,0> at +alpha B^2 / 2, |F=1,0> at
--alpha B^2 / 2, so the clock frequency shifts by alpha B^2 (alpha = constants.zeeman_alpha_hz_g2,
-1 G = 1e-4 T, i.e. alpha_SI = 1e8 alpha in Hz/T^2).
+-alpha B^2 / 2, so the clock frequency shifts by alpha B^2 (alpha in Hz/G^2, 1 G = 1e-4 T, i.e.
+alpha_SI = 1e8 alpha in Hz/T^2).
 
 Sign convention (project-wide): phi = -(1/hbar) int (E_a - E_b) dt, arm a kicked at t = 0. Atoms
 start in F=1; arm a is in F=2 on [0, T] and in F=1 on [T, 2T], arm b the opposite, so per atom
@@ -22,28 +22,63 @@ start in F=1; arm a is in F=2 on [0, T] and in F=1 on [T, 2T], arm b the opposit
 along the unperturbed arm paths r_a, r_b of analysis.model.trajectories. A pulse in the second half
 gives phi_B > 0. Gradiometer: Phi_B = <phi_B>_upper - <phi_B>_lower (paper's Eq. for Phi_B).
 
-Atoms are given in the source-mass frame; z_coil = z_src + coils.source_frame_origin_z_m.
+Atoms are given in the source-mass frame; z_coil = z_src + source_frame_origin_z_m. The coils
+come as plain numbers (``SolenoidCoil``, ``CoilSystem``); analysis.model.apparatus translates
+the config's coils into them.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
 
 from analysis.model.solenoid import coefficient_t, field_at
 from analysis.model.trajectories import Array, Atoms, Quadrature, Timing, arm_positions
-from gctl.config.schema import ApparatusConfig, Coils, Constants, Solenoid
 
 GAUSS_T = 1e-4  # 1 G in tesla
 
 
-def coil_params(coil: Solenoid) -> tuple[float, float, float, float]:
-    """(radius, half-length, B0, centre) of one configured solenoid, as solenoid.field_at
-    takes them."""
-    b0 = coefficient_t(coil.turns_per_m, coil.current_a)
-    return coil.radius_m, 0.5 * coil.length_m, b0, coil.center_z_m
+@dataclass(frozen=True)
+class SolenoidCoil:
+    """An ideal finite solenoid on the vertical axis (coil frame), as solenoid.field_at takes
+    it: radius a, half-length b, B0 = mu0 n I / pi (solenoid.coefficient_t) and the centre
+    height."""
+
+    radius_m: float
+    half_length_m: float
+    b0_t: float
+    center_z_m: float
+
+    @classmethod
+    def of(
+        cls,
+        length_m: float,
+        radius_m: float,
+        turns_per_m: float,
+        current_a: float,
+        center_z_m: float,
+    ) -> SolenoidCoil:
+        """From the winding's length, radius, turns per metre, current and centre."""
+        return cls(radius_m, 0.5 * length_m, coefficient_t(turns_per_m, current_a), center_z_m)
+
+    def params(self) -> tuple[float, float, float, float]:
+        """(a, b, B0, z_c): the compiled kernel's arguments."""
+        return self.radius_m, self.half_length_m, self.b0_t, self.center_z_m
+
+
+@dataclass(frozen=True)
+class CoilSystem:
+    """The bias solenoid, always on, and the short coil, on for ``pulse_duration_s`` from
+    ``pulse_start_after_pi_s`` after the pi pulse when ``pulse_enabled``."""
+
+    bias: SolenoidCoil
+    short: SolenoidCoil
+    pulse_start_after_pi_s: float
+    pulse_duration_s: float
+    pulse_enabled: bool
 
 
 @njit(cache=True, nogil=True)
@@ -67,7 +102,7 @@ def _b2_sums(x0, y0, z0, vx, vy, vz, t, w, short_on, T, g, vr, bias, short, out)
         out[i] = acc
 
 
-def pulse_window_s(T_s: float, coils: Coils) -> tuple[float, float]:
+def pulse_window_s(T_s: float, coils: CoilSystem) -> tuple[float, float]:
     """Short-coil window [t_on, t_off] clipped to [T, 2T]; empty (t_on = t_off) when disabled."""
     if not coils.pulse_enabled:
         return T_s, T_s
@@ -79,15 +114,15 @@ def pulse_window_s(T_s: float, coils: Coils) -> tuple[float, float]:
 def zeeman_phase_rad(
     atoms: Atoms,
     timing: Timing,
-    coils: Coils,
-    constants: Constants,
+    coils: CoilSystem,
+    zeeman_alpha_hz_g2: float,
     source_frame_origin_z_m: float,
     n_nodes: int,
 ) -> Array:
     """Per-atom second-order Zeeman phase phi_B (rad), shape (N,); see the module docstring.
 
     Atoms in the source-mass frame, whose origin is at ``source_frame_origin_z_m`` in the coil
-    frame (normally coils.source_frame_origin_z_m). Gauss-Legendre with ``n_nodes`` nodes on each
+    frame; ``zeeman_alpha_hz_g2`` is alpha in Hz/G^2. Gauss-Legendre with ``n_nodes`` nodes on each
     of [0, T], [T, t_on], [t_on, t_off], [t_off, 2T] (the field jumps at the window edges and the
     arms kink at T); one compiled pass per atom (``_b2_sums``), no (atoms x nodes) temporaries.
     """
@@ -110,11 +145,11 @@ def zeeman_phase_rad(
         T,
         timing.g_m_s2,
         timing.v_rec_m_s,
-        coil_params(coils.bias),
-        coil_params(coils.short),
+        coils.bias.params(),
+        coils.short.params(),
         out,
     )
-    alpha_hz_t2 = constants.zeeman_alpha_hz_g2 / GAUSS_T**2
+    alpha_hz_t2 = zeeman_alpha_hz_g2 / GAUSS_T**2
     return -2.0 * math.pi * alpha_hz_t2 * out
 
 
@@ -122,45 +157,13 @@ def gradiometer_magnetic_phase_rad(
     atoms_upper: Atoms,
     atoms_lower: Atoms,
     timing: Timing,
-    coils: Coils,
-    constants: Constants,
+    coils: CoilSystem,
+    zeeman_alpha_hz_g2: float,
     source_frame_origin_z_m: float,
     n_nodes: int,
 ) -> float:
     """Phi_B = mean(phi_B upper) - mean(phi_B lower) (rad); arguments as zeeman_phase_rad."""
-    args = (timing, coils, constants, source_frame_origin_z_m, n_nodes)
+    args = (timing, coils, zeeman_alpha_hz_g2, source_frame_origin_z_m, n_nodes)
     phi_up = zeeman_phase_rad(atoms_upper, *args)
     phi_dw = zeeman_phase_rad(atoms_lower, *args)
     return float(np.mean(phi_up) - np.mean(phi_dw))
-
-
-def nominal_atoms(
-    cfg: ApparatusConfig, dz_upper_m: float = 0.0, dz_lower_m: float = 0.0
-) -> tuple[Atoms, Atoms]:
-    """Single on-axis atoms at the nominal cloud starts (source-mass frame): lower at z0, upper
-    at z0 + d, both with v0 (cfg.v0_m_s); optional start-height shifts."""
-    z0 = cfg.interferometer.z0_m
-    upper = Atoms.single(z0 + cfg.interferometer.d_m + dz_upper_m, cfg.v0_m_s)
-    lower = Atoms.single(z0 + dz_lower_m, cfg.v0_m_s)
-    return upper, lower
-
-
-def nominal_magnetic_phase_rad(
-    cfg: ApparatusConfig,
-    coils: Coils | None = None,
-    dz_upper_m: float = 0.0,
-    dz_lower_m: float = 0.0,
-) -> float:
-    """Single-particle on-axis Phi_B (rad) at the nominal cloud starts; ``coils`` overrides
-    cfg.coils (coil studies), ``dz_*`` shift the start heights."""
-    upper, lower = nominal_atoms(cfg, dz_upper_m, dz_lower_m)
-    coils = coils if coils is not None else cfg.coils
-    return gradiometer_magnetic_phase_rad(
-        upper,
-        lower,
-        Timing.from_config(cfg),
-        coils,
-        cfg.constants,
-        coils.source_frame_origin_z_m,
-        cfg.interferometer.quadrature_nodes,
-    )

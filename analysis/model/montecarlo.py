@@ -29,8 +29,7 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model.apparatus import ApparatusModel, Cloud
-from analysis.model.geometry import cylinders_at
+from analysis.model.apparatus import ApparatusModel, Cloud, cylinders_at
 from analysis.model.paper_tables import TABLE2_GRID, TABLE3_GRID, Grid
 from gctl.config.schema import ApparatusConfig, Clouds
 

@@ -19,8 +19,6 @@ import numpy as np
 from numba import njit
 from numpy.typing import NDArray
 
-from gctl.config.schema import ApparatusConfig
-
 Array = NDArray[np.float64]
 
 
@@ -58,14 +56,7 @@ class Timing:
 
     T_s: float
     g_m_s2: float
-    v_rec_m_s: float  # signed: positive when k_eff points up
-
-    @classmethod
-    def from_config(cls, cfg: ApparatusConfig) -> Timing:
-        """T, g and the signed recoil v_rec = k_sign hbar k_eff / m."""
-        c = cfg.constants
-        v_rec = cfg.interferometer.k_sign * c.hbar_J_s * cfg.k_eff_rad_m / c.m_atom_kg
-        return cls(cfg.interferometer.T_s, cfg.environment.g_m_s2, v_rec)
+    v_rec_m_s: float  # signed: k_sign hbar k_eff / m, positive when k_eff points up
 
 
 @lru_cache(maxsize=16)

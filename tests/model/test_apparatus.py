@@ -5,8 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.model.apparatus import ApparatusModel
-from analysis.model.geometry import cylinders_at
+from analysis.model.apparatus import ApparatusModel, cylinders_at
 from analysis.model.gravity import ExactField
 from analysis.model.interferometer import potential_phase_rad
 from analysis.model.trajectories import Atoms, Quadrature

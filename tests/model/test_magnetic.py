@@ -7,10 +7,13 @@ import math
 import numpy as np
 import pytest
 
+from analysis.model.apparatus import coil_system, timing_of
 from analysis.model.coil_optimize import (
     PAPER_SHORT_LENGTH_M,
     coil_position_derivative_rad_m,
     length_design,
+    nominal_atoms,
+    nominal_magnetic_phase_rad,
     optimize_short_length,
     optimize_short_position,
     position_sensitivity_rad_m,
@@ -21,26 +24,26 @@ from analysis.model.coil_optimize import (
 from analysis.model.magnetic import (
     GAUSS_T,
     gradiometer_magnetic_phase_rad,
-    nominal_atoms,
-    nominal_magnetic_phase_rad,
     pulse_window_s,
     zeeman_phase_rad,
 )
 from analysis.model.solenoid import MU0_H_M, solenoid_axis_field_t, solenoid_field_t
-from analysis.model.trajectories import Atoms, Quadrature, Timing, arm_offsets, center_path
+from analysis.model.trajectories import Atoms, Quadrature, arm_offsets, center_path
 from gctl.config import load_apparatus
 from gctl.config.schema import ApparatusConfig, Coils, Solenoid
 
 CFG1 = load_apparatus("config1")
 CFG2 = load_apparatus("config2")
-CONSTANTS = CFG1.constants
-TIMING = Timing.from_config(CFG1)
-TWO_PI_ALPHA_SI = 2.0 * math.pi * CONSTANTS.zeeman_alpha_hz_g2 / GAUSS_T**2
+ALPHA_HZ_G2 = CFG1.constants.zeeman_alpha_hz_g2
+TIMING = timing_of(CFG1)
+TWO_PI_ALPHA_SI = 2.0 * math.pi * ALPHA_HZ_G2 / GAUSS_T**2
 
 
 def _phi(atoms: Atoms, coils: Coils, n_nodes: int = 24) -> np.ndarray:
     """Per-atom phi_B with the frame offset of ``coils``."""
-    return zeeman_phase_rad(atoms, TIMING, coils, CONSTANTS, coils.source_frame_origin_z_m, n_nodes)
+    return zeeman_phase_rad(
+        atoms, TIMING, coil_system(coils), ALPHA_HZ_G2, coils.source_frame_origin_z_m, n_nodes
+    )
 
 
 def _random_atoms(n: int, z0_m: float, seed: int = 1) -> Atoms:
@@ -113,7 +116,7 @@ def _window_nodes(coils: Coils, n_nodes: int) -> tuple[Quadrature, np.ndarray, n
     """The nodes of phi_B (split at T and the window edges), the short coil's window mask on
     them and the weights signed + on [0, T], - on [T, 2T]."""
     T = TIMING.T_s
-    t_on, t_off = pulse_window_s(T, coils)
+    t_on, t_off = pulse_window_s(T, coil_system(coils))
     quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
     on = (quad.t_s > t_on) & (quad.t_s < t_off)
     return quad, on, np.where(quad.t_s < T, 1.0, -1.0) * quad.w_s
@@ -185,7 +188,13 @@ def test_lower_cloud_sees_the_fringe_field() -> None:
     # Lower cloud 0.24 m below the coil centre: B_s ~ 2 % of the centre value, phase ~ 1 %.
     assert 1e-3 * fringe[0] < fringe[1] < 2e-2 * fringe[0]
     total = gradiometer_magnetic_phase_rad(
-        upper, lower, TIMING, CFG1.coils, CONSTANTS, CFG1.coils.source_frame_origin_z_m, 24
+        upper,
+        lower,
+        TIMING,
+        coil_system(CFG1.coils),
+        ALPHA_HZ_G2,
+        CFG1.coils.source_frame_origin_z_m,
+        24,
     )
     single = [float(_phi(a, CFG1.coils)[0]) for a in (upper, lower)]
     assert total == single[0] - single[1]
@@ -201,7 +210,7 @@ def test_source_frame_offset_is_applied() -> None:
     ref = _phi(upper, CFG1.coils)
     np.testing.assert_allclose(_phi(moved, coils), ref, atol=1e-13)
     origin = CFG1.coils.source_frame_origin_z_m + shift  # the explicit argument is the one used
-    explicit = zeeman_phase_rad(moved, TIMING, CFG1.coils, CONSTANTS, origin, 24)
+    explicit = zeeman_phase_rad(moved, TIMING, coil_system(CFG1.coils), ALPHA_HZ_G2, origin, 24)
     np.testing.assert_allclose(explicit, ref, atol=1e-13)
 
 
