@@ -7,7 +7,8 @@ the ellipse phases is (the Earth's field and Phi_B are common and cancel)
 
 where <.> is the cloud average (upper minus lower) computed by the model at the logged apparatus
 config with G0 = constants.G_m3_kg_s2. So G = -G0 D / S0, with the statistical uncertainty of D
-and a systematic budget: for each cloud parameter p with a stated uncertainty sigma_p
+and a systematic budget: for each independent cloud parameter p (gctl.config.cloud_parameters,
+the table the Monte Carlo and the sensitivity study use) with a stated uncertainty sigma_p
 (gctl.config.montecarlo.ParameterErrors, shared with the sensitivity study),
 dG/G = dM/dp sigma_p / S0, where M is the model's full far-minus-close phase at the campaign's
 detunings (source plus compensation, both depend on the clouds).
@@ -28,7 +29,8 @@ import numpy as np
 from pydantic import Field
 
 from analysis.model.apparatus import ApparatusModel, Cloud, Position
-from analysis.model.montecarlo import TARGETS, Parameter, standard_normals
+from analysis.model.montecarlo import move_clouds, standard_normals
+from gctl.config.cloud_parameters import INDEPENDENT
 from gctl.config.montecarlo import ParameterErrors
 from gctl.config.schema import ApparatusConfig, Clouds, Strict
 
@@ -36,21 +38,10 @@ CODATA_2022_G = 6.67430e-11
 CODATA_2022_G_REL_STD = 2.2e-5
 
 
-# Cloud parameters of the systematic budget (Table 2 names; analysis.model.montecarlo.TARGETS).
 CLOUDS: tuple[Cloud, Cloud] = ("upper", "lower")
-BUDGET_PARAMETERS = (
-    "x",
-    "y",
-    "z_dw",
-    "z_up",
-    "v_x",
-    "v_y",
-    "v_z",
-    "sigma_r",
-    "sigma_z",
-    "sigma_vr",
-    "sigma_vz",
-)
+# Cloud parameters of the systematic budget: the independent rows of the table (r and v_r,
+# aliases of x and v_x, left out).
+BUDGET_PARAMETERS = tuple(p.name for p in INDEPENDENT)
 
 
 class AnalysisSettings(Strict):
@@ -61,17 +52,6 @@ class AnalysisSettings(Strict):
     seed: int = Field(0, ge=0)
     systematics: bool = Field(True, description="compute the systematic budget (slower)")
     uncertainties: ParameterErrors = ParameterErrors()
-
-
-def with_parameter(clouds: Clouds, name: str, delta: float) -> Clouds:
-    """``clouds`` with the Table-2 parameter ``name`` moved by ``delta`` (SI)."""
-    return Parameter(name, "mm", (), TARGETS[name]).clouds_at(clouds, delta)
-
-
-def _step(name: str) -> float:
-    """Finite-difference step: small against the scale of the phase's curvature, large against
-    round-off (phases ~1 rad, resolved to ~1e-13): 10 um for lengths, 0.1 mm/s for speeds."""
-    return 1e-4 if name.startswith("v_") or name in ("sigma_vr", "sigma_vz") else 1e-5
 
 
 @lru_cache(maxsize=4)
@@ -156,15 +136,13 @@ class CampaignModel:
         base = self.cfg.clouds
         n = self.settings.budget_atoms
         out = {}
-        for name in BUDGET_PARAMETERS:
-            h = _step(name)
+        for p in INDEPENDENT:
+            h = p.fd_step_si
             plus, minus = (
-                self.far_minus_close_rad(
-                    k, nu_close_hz, nu_far_hz, with_parameter(base, name, s), n
-                )
+                self.far_minus_close_rad(k, nu_close_hz, nu_far_hz, move_clouds(base, p, s), n)
                 for s in (h, -h)
             )
-            out[name] = (plus - minus) / (2 * h)
+            out[p.name] = (plus - minus) / (2 * h)
         return out
 
 

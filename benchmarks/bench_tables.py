@@ -17,8 +17,9 @@ import numpy as np
 
 import analysis.model.sensitivity as sensitivity
 from analysis.model.apparatus import ApparatusModel
-from analysis.model.montecarlo import paper_parameters, reference_detuning_hz, table_for
+from analysis.model.montecarlo import reference_detuning_hz
 from analysis.model.trajectories import Atoms
+from analysis.paper.parameters import paper_parameters, table_for
 from gctl.config import load_apparatus
 from gctl.config.montecarlo import MonteCarloSettings
 

@@ -33,12 +33,12 @@ from analysis.model.apparatus import cylinders_at
 from analysis.model.fieldmap import FieldMap
 from analysis.model.gravity import ExactField, Field
 from analysis.model.interferometer import potential_phase_rad
-from analysis.model.paper_tables import GRADIENT_HOMOGENEITY_REL
 from analysis.model.trajectories import Atoms, Quadrature, Timing
 from gctl.config.schema import ApparatusConfig, MassPosition
 
 Array = NDArray[np.float64]
 FD_STEP_M = 1e-5
+GRADIENT_HOMOGENEITY_REL = 0.02  # paper, "Numerical simulations": "homogeneous better than 2 %"
 DEFAULT_FAR_LIFTS_M = (0.6, 1.0, 2.0, 4.0)
 Z0_SCAN_HALF_WIDTH_M = 0.3
 _MAP_MARGIN_M = 0.02

@@ -13,10 +13,9 @@ source mass alone, computed once (``reference_detuning_hz``) and kept fixed whil
 parameters vary. phi* is linear in Delta nu, so every offset reuses the same per-atom phases.
 Optionally the per-atom magnetic phase gives Phi_B = <phi_B>_upper - <phi_B>_lower.
 
-Varied parameters (Tables 2, 3): ``Parameter`` moves named fields of the Clouds config by steps
-from the config's own value. x, y, v_x, v_y, v_z and the widths apply to both clouds; z_dw to
-the lower cloud, z_up to the upper; config II's r and v_r are offsets along x (its cylindrical
-symmetry makes the direction irrelevant).
+Varied parameters: ``Parameter`` moves the Clouds fields of one row of the table of cloud
+parameters (gctl.config.cloud_parameters: x, y, z_dw, ..., sigma_vz) by steps from the config's
+own value (``move_clouds``).
 """
 
 from __future__ import annotations
@@ -29,30 +28,12 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model.apparatus import ApparatusModel, Cloud, cylinders_at
-from analysis.model.paper_tables import TABLE2_GRID, TABLE3_GRID, Grid
+from analysis.model.apparatus import ApparatusModel, Cloud
+from gctl.config.cloud_parameters import CloudParameter
 from gctl.config.schema import ApparatusConfig, Clouds
 
 Array = NDArray[np.float64]
 Sampling = Literal["plain", "matched"]
-UNIT_SI = {"mm": 1e-3, "mm/s": 1e-3}
-
-# Which Clouds fields each named parameter moves (dotted paths into Clouds).
-TARGETS: dict[str, tuple[str, ...]] = {
-    "x": ("upper.x_m", "lower.x_m"),
-    "y": ("upper.y_m", "lower.y_m"),
-    "r": ("upper.x_m", "lower.x_m"),
-    "z_dw": ("lower.z_m",),
-    "z_up": ("upper.z_m",),
-    "v_x": ("upper.vx_m_s", "lower.vx_m_s"),
-    "v_y": ("upper.vy_m_s", "lower.vy_m_s"),
-    "v_r": ("upper.vx_m_s", "lower.vx_m_s"),
-    "v_z": ("upper.vz_m_s", "lower.vz_m_s"),
-    "sigma_r": ("sigma_r_m",),
-    "sigma_z": ("sigma_z_m",),
-    "sigma_vr": ("sigma_vr_m_s",),
-    "sigma_vz": ("sigma_vz_m_s",),
-}
 
 
 MODELS_PER_PROCESS = 4
@@ -103,56 +84,50 @@ def _set(clouds: Clouds, path: str, value: float) -> Clouds:
     return clouds.model_copy(update={head: section.model_copy(update={rest: value})})
 
 
+def move_clouds(clouds: Clouds, parameter: CloudParameter, step_si: float) -> Clouds:
+    """``clouds`` with every field of ``parameter`` moved by ``step_si`` from its own value."""
+    for path in parameter.targets:
+        clouds = _set(clouds, path, _get(clouds, path) + step_si)
+    return clouds
+
+
 @dataclass(frozen=True)
 class Parameter:
     """A cloud parameter varied over steps (SI) from the config's value."""
 
-    name: str
-    unit: str  # display unit of tables: "mm" or "mm/s"
+    spec: CloudParameter
     steps_si: tuple[float, ...]
-    targets: tuple[str, ...]
 
     @classmethod
-    def from_grid(cls, name: str, grid: Grid) -> Parameter:
-        scale = UNIT_SI[grid.unit]
-        steps = tuple((v - grid.centre) * scale for v in grid.values)
-        return cls(name, grid.unit, steps, TARGETS[name])
+    def on_grid(cls, spec: CloudParameter) -> Parameter:
+        """Over the parameter's grid (the paper's five values)."""
+        return cls(spec, spec.grid_steps_si)
+
+    @property
+    def name(self) -> str:
+        return self.spec.name
+
+    @property
+    def unit(self) -> str:
+        """Display unit of tables: "mm" or "mm/s"."""
+        return self.spec.unit
 
     @property
     def unit_si(self) -> float:
         """SI value of one display unit (1e-3 for mm and mm/s)."""
-        return UNIT_SI[self.unit]
+        return self.spec.unit_si
 
     def centre_si(self, clouds: Clouds) -> float:
         """The config's value of the parameter (of its first target)."""
-        return _get(clouds, self.targets[0])
+        return _get(clouds, self.spec.targets[0])
 
     def values_si(self, clouds: Clouds) -> Array:
         """The varied values: centre + steps."""
         return self.centre_si(clouds) + np.asarray(self.steps_si)
 
     def clouds_at(self, clouds: Clouds, step_si: float) -> Clouds:
-        """``clouds`` with every target moved by ``step_si`` from its own value."""
-        for path in self.targets:
-            clouds = _set(clouds, path, _get(clouds, path) + step_si)
-        return clouds
-
-
-def paper_parameters(table: int) -> tuple[Parameter, ...]:
-    """The varied parameters of Table 2 (config I) or Table 3 (config II, and Table 7)."""
-    grids = {2: TABLE2_GRID, 3: TABLE3_GRID}[table]
-    return tuple(Parameter.from_grid(name, grid) for name, grid in grids.items())
-
-
-def table_for(model: ApparatusModel) -> int:
-    """Table 2 for a source mass with off-axis elements (hexagonal), Table 3 if axisymmetric
-    (from the config's geometry: no field is built)."""
-    sm = model.cfg.source_mass
-    if sm.positions.close.removed:
-        raise ValueError("the close position has no source mass")
-    cyl = cylinders_at(sm, sm.positions.close)
-    off_axis = np.hypot(cyl.x_m, cyl.y_m) > 1e-9
-    return 2 if bool(off_axis.any()) else 3
+        """``clouds`` with the parameter moved by ``step_si`` from its own value."""
+        return move_clouds(clouds, self.spec, step_si)
 
 
 def reference_detuning_hz(model: ApparatusModel) -> float:

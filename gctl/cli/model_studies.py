@@ -22,7 +22,7 @@ from gctl.cli.common import (
 )
 from gctl.cli.execution import add_executor_options, executor_from_args, progress_bar
 
-PRELOAD = ("analysis.model.paper_study",)  # what the workers need, imported as they start
+PRELOAD = ("analysis.paper.study",)  # what the workers need, imported as they start
 
 
 def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -93,14 +93,14 @@ def _settings(args: argparse.Namespace) -> Any:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
-    from analysis.model.paper_study import optimize
+    from analysis.paper.study import optimize
 
     cfg = apparatus_from_args(args)
     rows = optimize(cfg).rows(cfg)
     if args.json:
         print_json({"preset": cfg.name, **rows})
         return 0
-    from analysis.model.table_files import markdown_table
+    from analysis.paper.files import markdown_table
 
     for name, table in rows.items():
         print(f"{name}:\n{markdown_table(table)}")
@@ -119,7 +119,7 @@ def run_tables(
     one batch of jobs on ``executor`` (two for the stationary z0, which needs the optimizer
     first), with progress bars on stderr."""
     from analysis.model.apparatus import ApparatusModel
-    from analysis.model.paper_study import (
+    from analysis.paper.study import (
         Optimization,
         PaperTables,
         SensitivitiesPlan,
@@ -148,7 +148,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
     # The workers start before this process imports the model (run_tables): both import at once.
     with executor_from_args(args, PRELOAD) as executor:
         result = run_tables(cfg, settings, args.z0, cfg.name, executor)
-    from analysis.model.paper_study import write_tables
+    from analysis.paper.study import write_tables
 
     paths = write_tables(result, args.out) if args.out is not None else []
     if args.json:
@@ -166,7 +166,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
         " urad"
     )
     if not paths:
-        from analysis.model.table_files import markdown_table
+        from analysis.paper.files import markdown_table
 
         for name, rows in result.tables().items():
             print(f"{name}:\n{markdown_table(rows)}")
@@ -188,7 +188,7 @@ def cmd_paper_report(args: argparse.Namespace) -> int:
             results[(preset, "stationary")] = run_tables(
                 cfg, settings, "stationary", f"{preset} (stationary z0)", ex, first.optimization
             )
-    from analysis.model.paper_comparison import write_report
+    from analysis.paper.comparison import write_report
 
     for p in write_report(results, settings, args.out):
         print(p)

@@ -1,44 +1,40 @@
 """Settings of the Monte Carlo sensitivity study (paper, "Results"; Tables 5-7), SI units.
 
 ``ParameterErrors`` holds the stated 1-sigma error of each cloud parameter, used to turn a
-sensitivity slope into a relative G uncertainty (|slope| * error / |Phi|). The paper states one:
-3 mm/s on sigma_vr (Prevedelli et al. 2014). For the others it states none; the default is one
-step of the paper's Table 2/3 grid (for sigma_vr that step is the paper's 3 mm/s), an ASSUMPTION
-to be replaced by measured errors.
+sensitivity slope into a relative G uncertainty (|slope| * error / |Phi|). Its fields and their
+defaults are generated from the table of cloud parameters (gctl.config.cloud_parameters, where
+the defaults are explained), one field per parameter named with its SI unit (``sigma_vr_m_s``).
 """
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Any, Literal
 
-from pydantic import Field, model_validator
+from pydantic import Field, create_model, model_validator
 
+from gctl.config.cloud_parameters import CLOUD_PARAMETERS, cloud_parameter
 from gctl.config.schema import Strict
 
 
-class ParameterErrors(Strict):
-    """Stated 1-sigma error per varied parameter (names as in Tables 2 and 3)."""
-
-    x_m: float = Field(0.5e-3, ge=0, description="barycentre x (both clouds): one grid step")
-    y_m: float = Field(0.5e-3, ge=0, description="barycentre y (both clouds): one grid step")
-    r_m: float = Field(0.5e-3, ge=0, description="radial barycentre offset: one grid step")
-    z_dw_m: float = Field(0.1e-3, ge=0, description="lower-cloud start height: one grid step")
-    z_up_m: float = Field(0.1e-3, ge=0, description="upper-cloud start height: one grid step")
-    v_x_m_s: float = Field(0.5e-3, ge=0, description="barycentre v_x: one grid step")
-    v_y_m_s: float = Field(0.5e-3, ge=0, description="barycentre v_y: one grid step")
-    v_r_m_s: float = Field(0.5e-3, ge=0, description="radial barycentre velocity: one grid step")
-    v_z_m_s: float = Field(0.1e-3, ge=0, description="launch velocity (both clouds): one step")
-    sigma_r_m: float = Field(0.2e-3, ge=0, description="radial width: one grid step")
-    sigma_z_m: float = Field(0.1e-3, ge=0, description="vertical width: one grid step")
-    sigma_vr_m_s: float = Field(3e-3, ge=0, description="radial velocity width: the paper's")
-    sigma_vz_m_s: float = Field(0.1e-3, ge=0, description="vertical velocity width: one step")
+class _StatedErrors(Strict):
+    """Base of ParameterErrors: the lookup by parameter name."""
 
     def error_si(self, parameter: str) -> float:
         """The stated error of a parameter by its table name ("sigma_vr", "z_dw", ...)."""
-        for suffix in ("_m", "_m_s"):
-            if f"{parameter}{suffix}" in type(self).model_fields:
-                return float(getattr(self, f"{parameter}{suffix}"))
-        raise KeyError(f"no stated error for parameter {parameter!r}")
+        return float(getattr(self, cloud_parameter(parameter).error_key))
+
+
+_FIELDS: dict[str, Any] = {
+    p.error_key: (float, Field(p.error_si, ge=0, description=f"{p.description}: {p.error_source}"))
+    for p in CLOUD_PARAMETERS
+}
+ParameterErrors = create_model(
+    "ParameterErrors",
+    __base__=_StatedErrors,
+    __module__=__name__,
+    __doc__="Stated 1-sigma error per cloud parameter (names as in Tables 2 and 3), SI.",
+    **_FIELDS,
+)
 
 
 class MonteCarloSettings(Strict):

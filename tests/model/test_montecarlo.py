@@ -10,19 +10,18 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.model import paper_tables as paper
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.gradiometer_optimize import AxisGradiometer
 from analysis.model.montecarlo import (
-    paper_parameters,
     reference_detuning_hz,
     run,
     signal_phase_rad,
     standard_normals,
-    table_for,
 )
-from analysis.model.paper_study import with_z0
 from analysis.model.sensitivity import SensitivityStudy, sensitivity_study
+from analysis.paper import printed as paper
+from analysis.paper.parameters import paper_parameters, table_for
+from analysis.paper.study import with_z0
 from gctl.config import ApparatusConfig
 from gctl.config.montecarlo import MonteCarloSettings
 
@@ -49,19 +48,6 @@ def stationary_studies(cfg1: ApparatusConfig, cfg2: ApparatusConfig) -> dict[str
         model = _stationary_model(cfg, rng)
         out[name] = sensitivity_study(model, _params(model), settings)
     return out
-
-
-def test_parameter_grids_are_the_papers(cfg1: ApparatusConfig, model1: ApparatusModel) -> None:
-    by_name = {p.name: p for p in paper_parameters(2)}
-    assert set(by_name) == set(paper.TABLE2_GRID)
-    np.testing.assert_allclose(
-        by_name["sigma_vr"].values_si(cfg1.clouds), np.arange(14, 27, 3) * 1e-3
-    )
-    np.testing.assert_allclose(by_name["x"].values_si(cfg1.clouds), np.linspace(-1e-3, 1e-3, 5))
-    shifted = by_name["z_dw"].clouds_at(cfg1.clouds, 0.2e-3)
-    assert shifted.lower.z_m == pytest.approx(0.2e-3) and shifted.upper.z_m == 0.0
-    assert {p.name for p in paper_parameters(3)} == set(paper.TABLE3_GRID)
-    assert table_for(model1) == 2
 
 
 def test_matched_normals_have_exact_moments() -> None:

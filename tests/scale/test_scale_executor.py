@@ -15,8 +15,8 @@ import yaml
 
 from analysis.executor import WORKER_CONFIG, DaskExecutor, Executor, InlineExecutor, PoolExecutor
 from analysis.model.apparatus import ApparatusModel
-from analysis.model.paper_study import Sensitivities, sensitivities
 from analysis.model.sweep import Axis, Sweep, SweepSettings
+from analysis.paper.study import Sensitivities, sensitivities
 from gctl.config.montecarlo import MonteCarloSettings
 
 SETTINGS = MonteCarloSettings(n_atoms=60, n_seeds=2)

@@ -3,7 +3,7 @@
 Written by `gctl model paper-report --out docs` from ``PaperTables`` of both presets at the
 config's z0 (Table 1's) and at our stationary z0; the tables themselves go to
 ``DIR/tables/<preset>[-stationary-z0]/`` (CSV, Markdown, PNG). The prose quotes the computed
-numbers; the paper's come from analysis.model.paper_tables.
+numbers; the paper's come from analysis.paper.printed.
 """
 
 from __future__ import annotations
@@ -11,11 +11,11 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from analysis.model import paper_tables as paper
 from analysis.model.apparatus import ApparatusModel
-from analysis.model.expansion_checks import map_vs_exact_thermal, sigma_vr_by_expansion
-from analysis.model.paper_study import PaperTables, write_tables
-from analysis.model.table_files import fmt, markdown_table
+from analysis.paper import printed as paper
+from analysis.paper.expansion_checks import map_vs_exact_thermal, sigma_vr_by_expansion
+from analysis.paper.files import fmt, markdown_table
+from analysis.paper.study import PaperTables, write_tables
 from gctl.config.montecarlo import MonteCarloSettings
 
 Results = dict[tuple[str, str], PaperTables]

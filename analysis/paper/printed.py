@@ -1,72 +1,26 @@
 """The paper's printed numbers (Jain, Tino, Cacciapuoti, Rosi), as data, in its own units.
 
-One place for every figure the paper-comparison page sets beside ours, and for the Monte Carlo
-grids of Tables 2 and 3. Nothing here is computed; units are in the names or in ``unit``.
+One place for every figure the paper-comparison page sets beside ours, and for the parameters
+of Tables 2 and 3. Nothing here is computed; units are in the names.
 Source: ../shared/paper/000_fc0f0bd9c74b88ee.txt (table numbers as printed).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
-
-@dataclass(frozen=True)
-class Grid:
-    """One row of Table 2 or 3: the five printed values and the printed centre value.
-
-    ``values`` are as printed, in ``unit``: offsets from the nominal barycentre for positions
-    and velocities ("z0 - 0.2" is -0.2), absolute widths for the sigmas. The Monte Carlo applies
-    ``values - centre`` as steps from the config's own value of the parameter.
-    """
-
-    unit: str  # "mm" or "mm/s"
-    values: tuple[float, ...]
-    centre: float
-
-
-_OFFSETS_1 = (-1.0, -0.5, 0.0, 0.5, 1.0)
-_OFFSETS_02 = (-0.2, -0.1, 0.0, 0.1, 0.2)
-_RADIAL = (0.0, 0.5, 1.0, 1.5, 2.0)
-_SIGMA_R = (2.6, 2.8, 3.0, 3.2, 3.4)
-_SIGMA_3 = (2.8, 2.9, 3.0, 3.1, 3.2)
-_SIGMA_VR = (14.0, 17.0, 20.0, 23.0, 26.0)
-
-_WIDTHS = {
-    "sigma_r": Grid("mm", _SIGMA_R, 3.0),
-    "sigma_z": Grid("mm", _SIGMA_3, 3.0),
-    "sigma_vr": Grid("mm/s", _SIGMA_VR, 20.0),
-    "sigma_vz": Grid("mm/s", _SIGMA_3, 3.0),
-}
-
-# Table 2 (configuration I): Cartesian offsets.
-TABLE2_GRID: dict[str, Grid] = {
-    "x": Grid("mm", _OFFSETS_1, 0.0),
-    "y": Grid("mm", _OFFSETS_1, 0.0),
-    "z_dw": Grid("mm", _OFFSETS_02, 0.0),
-    "z_up": Grid("mm", _OFFSETS_02, 0.0),
-    "v_x": Grid("mm/s", _OFFSETS_1, 0.0),
-    "v_y": Grid("mm/s", _OFFSETS_1, 0.0),
-    "v_z": Grid("mm/s", _OFFSETS_02, 0.0),
-    **_WIDTHS,
-}
-
-# Table 3 (configuration II; also the rows of Table 7): radial offsets.
-TABLE3_GRID: dict[str, Grid] = {
-    "r": Grid("mm", _RADIAL, 0.0),
-    "z_dw": Grid("mm", _OFFSETS_02, 0.0),
-    "z_up": Grid("mm", _OFFSETS_02, 0.0),
-    "v_r": Grid("mm/s", _RADIAL, 0.0),
-    "v_z": Grid("mm/s", _OFFSETS_02, 0.0),
-    **_WIDTHS,
-}
+WIDTHS = ("sigma_r", "sigma_z", "sigma_vr", "sigma_vz")
+# Tables 2 (configuration I: Cartesian offsets) and 3 (configuration II, also the rows of
+# Table 7: radial offsets): which cloud parameters each varies, in the printed order. Their
+# grids are columns of the one table of cloud parameters (gctl.config.cloud_parameters).
+TABLE2_PARAMETERS = ("x", "y", "z_dw", "z_up", "v_x", "v_y", "v_z", *WIDTHS)
+TABLE3_PARAMETERS = ("r", "z_dw", "z_up", "v_r", "v_z", *WIDTHS)
 
 # Table 1: optimized single-particle parameters (source-mass frame).
 TABLE1: dict[str, dict[str, float]] = {
     "config1": {"z0_m": -0.1617, "T_s": 0.220, "d_m": 0.230, "v0_m_s": 2.167},
     "config2": {"z0_m": -0.2322, "T_s": 0.263, "d_m": 0.329, "v0_m_s": 2.593},
 }
-# "Numerical simulations": homogeneous-gradient region, d ~ g T^2 / 2 ~ L / 2.
-GRADIENT_HOMOGENEITY_REL = 0.02
+# "Numerical simulations": homogeneous-gradient region, d ~ g T^2 / 2 ~ L / 2 (homogeneity
+# criterion: gradiometer_optimize.GRADIENT_HOMOGENEITY_REL).
 REGION_LENGTH_CONFIG1_M = 0.5  # "a region of ~0.5 m ... homogeneous better than 2 %"
 
 # Table 4 (coil frame, origin at the bias-coil centre).

@@ -11,10 +11,10 @@ from typing import Any
 
 import numpy as np
 
-from analysis.model import paper_tables as paper
 from analysis.model.coil_optimize import LengthOptimum, PositionOptimum
 from analysis.model.gradiometer_optimize import GradiometerDesign, Z0Point
 from analysis.model.sensitivity import Figures, SensitivityStudy
+from analysis.paper import printed as paper
 from gctl.config.schema import ApparatusConfig
 
 Row = dict[str, Any]

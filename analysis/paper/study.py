@@ -25,8 +25,10 @@ from analysis.model.coil_optimize import (
     optimize_short_position,
 )
 from analysis.model.gradiometer_optimize import GradiometerDesign, design_gradiometer
-from analysis.model.montecarlo import paper_parameters, table_for
-from analysis.model.paper_rows import (
+from analysis.model.sensitivity import SensitivityStudy, StudyPlan
+from analysis.paper.files import plot_sensitivities, write_table
+from analysis.paper.parameters import paper_parameters, table_for
+from analysis.paper.rows import (
     Row,
     phi_b_rows,
     phi_r_rows,
@@ -36,8 +38,6 @@ from analysis.model.paper_rows import (
     table1_rows,
     table4_rows,
 )
-from analysis.model.sensitivity import SensitivityStudy, StudyPlan
-from analysis.model.table_files import plot_sensitivities, write_table
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
 

@@ -20,8 +20,9 @@ import numpy as np
 
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.interferometer import potential_phase_rad
-from analysis.model.montecarlo import Parameter, paper_parameters, table_for
+from analysis.model.montecarlo import Parameter
 from analysis.model.sensitivity import sensitivity_study
+from analysis.paper.parameters import paper_parameters, table_for
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
 
