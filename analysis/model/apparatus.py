@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import logging
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
@@ -118,10 +118,21 @@ class GravitySource:
     map_check_rad: float | None = None  # worst map-vs-exact phase at the probe atoms
 
 
-class ApparatusModel:
-    """Phases of the gradiometer for one apparatus config."""
+@dataclass(frozen=True)
+class KFamily:
+    """What the models of one apparatus share whatever the direction of k_eff: the source-mass
+    gravity per position (built on first use; it does not depend on k) and the model of each
+    direction (ApparatusModel.for_k_sign)."""
 
-    def __init__(self, cfg: ApparatusConfig) -> None:
+    sources: dict[str, GravitySource | None] = field(default_factory=dict)
+    models: dict[int, ApparatusModel] = field(default_factory=dict)
+
+
+class ApparatusModel:
+    """Phases of the gradiometer for one apparatus config. ``family``: the models of the same
+    apparatus for the other direction of k_eff (for_k_sign passes it; new by default)."""
+
+    def __init__(self, cfg: ApparatusConfig, family: KFamily | None = None) -> None:
         self.cfg = cfg
         c = cfg.constants
         i = cfg.interferometer
@@ -130,19 +141,18 @@ class ApparatusModel:
         self.timing = timing_of(cfg)
         self.v_rec_m_s = self.timing.v_rec_m_s
         self.quadrature = Quadrature.mach_zehnder(i.T_s, i.quadrature_nodes)
-        self._sources: dict[str, GravitySource | None] = {}
-        self._k_models: dict[int, ApparatusModel] = {cfg.interferometer.k_sign: self}
+        self.family = family if family is not None else KFamily()
+        if self.family.models.setdefault(i.k_sign, self) is not self:
+            raise ValueError(f"the family already has a model for k_sign = {i.k_sign}")
 
     def for_k_sign(self, k_sign: int) -> ApparatusModel:
-        """The same apparatus with k_eff along ``k_sign`` (cached). The recoil direction changes
-        the trajectories; the source-mass fields are shared, since they do not depend on k."""
-        if k_sign not in self._k_models:
+        """The same apparatus with k_eff along ``k_sign`` (built once). The recoil direction
+        changes the trajectories; the source-mass fields are shared, since they do not depend
+        on k."""
+        if k_sign not in self.family.models:
             i = self.cfg.interferometer.model_copy(update={"k_sign": k_sign})
-            other = ApparatusModel(self.cfg.model_copy(update={"interferometer": i}))
-            other._sources = self._sources
-            other._k_models = self._k_models
-            self._k_models[k_sign] = other
-        return self._k_models[k_sign]
+            ApparatusModel(self.cfg.model_copy(update={"interferometer": i}), self.family)
+        return self.family.models[k_sign]
 
     # ----------------------------------------------------------------- clouds
     def start_height_m(self, cloud: Cloud) -> float:
@@ -181,9 +191,10 @@ class ApparatusModel:
     # ----------------------------------------------------------------- gravity
     def source(self, position: Position) -> GravitySource | None:
         """The source mass at ``position`` (None when it is removed), built on first use."""
-        if position not in self._sources:
-            self._sources[position] = self._build_source(position)
-        return self._sources[position]
+        sources = self.family.sources
+        if position not in sources:
+            sources[position] = self._build_source(position)
+        return sources[position]
 
     def _trajectory_range_m(self) -> tuple[float, float]:
         zs = []

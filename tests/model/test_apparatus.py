@@ -186,7 +186,9 @@ def test_k_reversal_shares_the_field_and_flips_the_phase(model1: ApparatusModel)
     v_rec / v0 ~ 1 % level (and the gradient term by v_rec T / d ~ 2 %), not more."""
     down = model1.for_k_sign(-1)
     assert down.source("close") is model1.source("close")
-    assert down.for_k_sign(1) is model1
+    assert down.for_k_sign(1) is model1 and down.family is model1.family
+    with pytest.raises(ValueError, match="already has a model for k_sign = -1"):
+        ApparatusModel(down.cfg, model1.family)
     up_phi = model1.gradiometer_source_phase_rad("close")
     down_phi = down.gradiometer_source_phase_rad("close")
     assert down_phi == pytest.approx(-up_phi, rel=0.05)
