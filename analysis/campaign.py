@@ -29,6 +29,7 @@ from analysis.gvalue import (
     GResult,
     extract_g,
 )
+from analysis.model.cache import ModelCache
 from gctl.config.loader import ConfigError, validate
 from gctl.config.schema import ApparatusConfig, Coils
 from gctl.errors import UserError
@@ -157,13 +158,17 @@ def reduce_measurement(blocks: list[BlockPhase], pattern: str, model: CampaignMo
 
 
 def analyze(
-    log: CampaignLog, method: Method = "direct", settings: AnalysisSettings | None = None
+    log: CampaignLog,
+    method: Method = "direct",
+    settings: AnalysisSettings | None = None,
+    models: ModelCache | None = None,
 ) -> CampaignResult:
-    """Reduce a campaign log to Delta nu_0, Phi_r^FC and G."""
+    """Reduce a campaign log to Delta nu_0, Phi_r^FC and G (the model from ``models``, the
+    caller's cache, if given)."""
     if log.n_shots == 0:
         raise AnalysisError(f"{log.path}: the log holds no shots")
     cfg = apparatus_from_log(log)
-    model = CampaignModel(cfg, settings or AnalysisSettings())
+    model = CampaignModel(cfg, settings or AnalysisSettings(), models)
     blocks = fit_blocks(log, method)
     scans = []
     for key in sorted({(b.position, b.k_sign) for b in blocks if b.kind == "scan"}):

@@ -23,12 +23,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from functools import lru_cache
 
 import numpy as np
 from pydantic import Field
 
 from analysis.model.apparatus import ApparatusModel, Cloud, Position
+from analysis.model.cache import ModelCache
 from analysis.model.montecarlo import move_clouds, standard_normals
 from gctl.config.cloud_parameters import INDEPENDENT
 from gctl.config.montecarlo import ParameterErrors
@@ -54,19 +54,16 @@ class AnalysisSettings(Strict):
     uncertainties: ParameterErrors = ParameterErrors()
 
 
-@lru_cache(maxsize=4)
-def _model_for(cfg_json: str) -> ApparatusModel:
-    """One model (and field maps) per distinct apparatus config in this process."""
-    return ApparatusModel(ApparatusConfig.model_validate_json(cfg_json))
-
-
 class CampaignModel:
-    """Cloud-averaged model phases for one apparatus config, per k_eff direction."""
+    """Cloud-averaged model phases for one apparatus config, per k_eff direction; the model
+    from ``models`` (the caller's cache, shared with its other users) or built here."""
 
-    def __init__(self, cfg: ApparatusConfig, settings: AnalysisSettings) -> None:
+    def __init__(
+        self, cfg: ApparatusConfig, settings: AnalysisSettings, models: ModelCache | None = None
+    ) -> None:
         self.cfg = cfg
         self.settings = settings
-        self._base = _model_for(cfg.model_dump_json())
+        self._base = models.model(cfg) if models is not None else ApparatusModel(cfg)
         self._cache: dict[tuple[Cloud, int], np.ndarray] = {}
         self._source: dict[tuple[int, Position], float] = {}
 

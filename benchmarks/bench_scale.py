@@ -42,7 +42,7 @@ import psutil  # installed with distributed (its nannies use it)
 import pyarrow.parquet as pq
 
 from analysis.executor import PoolExecutor, import_modules, make_executor
-from analysis.model.montecarlo import model_for
+from analysis.model.cache import ModelCache
 from analysis.paper.study import SensitivitiesPlan
 from gctl.cli.model_studies import PRELOAD, run_tables
 from gctl.config import load_apparatus
@@ -101,8 +101,8 @@ def hardware_ceiling(n: int = 20_000_000) -> float:
 def _monte_carlo_s(config_json: str, settings: MonteCarloSettings) -> float:
     """Seconds for every Monte Carlo job of the tables, run one after the other in this process
     (the model built first, not timed; a seed of its own, so no cached phases are reused)."""
-    model = model_for(config_json)
-    jobs = SensitivitiesPlan.create(model, settings).jobs()
+    models = ModelCache()
+    jobs = SensitivitiesPlan.create(models.model_from_json(config_json), settings, models).jobs()
     jobs[-1]()  # the model's field maps and Delta nu_0, outside the timing
     t0 = time.perf_counter()
     for job in jobs:
@@ -159,7 +159,8 @@ def time_tables(preset: str, settings: MonteCarloSettings, rounds: int) -> None:
                 ex.wait_ready()
                 t1 = time.perf_counter()
                 s0, c0 = cpu_steal_ticks(), tree_cpu_s()
-                tables[label] = run_tables(cfg, settings, "config", preset, ex).tables()
+                models = ModelCache()  # each run from a cold cache, as its pool workers start
+                tables[label] = run_tables(cfg, settings, "config", preset, ex, models).tables()
                 s1, c1 = cpu_steal_ticks(), tree_cpu_s()
                 t2 = time.perf_counter()
             seconds[label].append(t2 - t1)

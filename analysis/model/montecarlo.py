@@ -20,8 +20,6 @@ own value (``move_clouds``).
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from dataclasses import dataclass
 from typing import Literal
 
@@ -30,43 +28,10 @@ from numpy.typing import NDArray
 
 from analysis.model.apparatus import ApparatusModel, Cloud
 from gctl.config.cloud_parameters import CloudParameter
-from gctl.config.schema import ApparatusConfig, Clouds
+from gctl.config.schema import Clouds
 
 Array = NDArray[np.float64]
 Sampling = Literal["plain", "matched"]
-
-
-MODELS_PER_PROCESS = 4
-_models: OrderedDict[str, ApparatusModel] = OrderedDict()
-_models_lock = threading.Lock()
-
-
-def _keep(key: str, model: ApparatusModel) -> ApparatusModel:
-    """Store ``model`` as the most recently used (the lock held)."""
-    _models[key] = model
-    _models.move_to_end(key)
-    while len(_models) > MODELS_PER_PROCESS:
-        _models.popitem(last=False)
-    return model
-
-
-def model_for(config_json: str) -> ApparatusModel:
-    """The model of a config given as ``ApparatusConfig.model_dump_json()``, built once per
-    process (field maps take seconds) and kept for the next job; the least recently used of
-    more than MODELS_PER_PROCESS is dropped."""
-    with _models_lock:
-        model = _models.get(config_json)
-        if model is None:
-            model = ApparatusModel(ApparatusConfig.model_validate_json(config_json))
-        return _keep(config_json, model)
-
-
-def share_model(model: ApparatusModel) -> str:
-    """Cache ``model`` in this process (jobs run inline reuse it); returns the key for jobs."""
-    key = model.cfg.model_dump_json()
-    with _models_lock:
-        _keep(key, model)
-    return key
 
 
 def _get(clouds: Clouds, path: str) -> float:

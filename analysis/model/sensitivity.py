@@ -7,11 +7,11 @@ runs of a parameter differ only by the parameter and the sampling noise of max-m
 cancels. Repetition k draws from ``SeedSequence(seed).spawn(n_seeds)[k]``.
 
 The study is split into jobs, one per (parameter, repetition) (``StudyPlan``), that run on any
-``analysis.executor.Executor``: a job carries its config as JSON (the worker's model is cached per
-process, ``montecarlo.model_for``) and its repetition's SeedSequence, so the figures do not
-depend on the executor or the number of workers. Cloud phases are cached per process, so runs
-whose cloud is unchanged (the upper cloud while z_dw varies, the centre run of every parameter)
-are computed once per worker.
+``analysis.executor.Executor``: a job carries its config as JSON, the plan's ModelCache (a
+worker builds the model once, in its replica of the cache: analysis.model.cache) and its
+repetition's SeedSequence, so the figures do not depend on the executor or the number of
+workers. Cloud phases are kept in the cache's ``results``, so runs whose cloud is unchanged (the
+upper cloud while z_dw varies, the centre run of every parameter) are computed once per worker.
 
 Figures per parameter, from the five values x_k and the run means y_k (first repetition):
 - max-minus-min of Phi_r (per compensation offset) and of Phi_B, in rad; / |Phi| gives G units;
@@ -26,8 +26,6 @@ Figures per parameter, from the five values x_k and the run means y_k (first rep
 
 from __future__ import annotations
 
-import threading
-from collections import OrderedDict
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from functools import partial
@@ -37,14 +35,13 @@ from numpy.typing import NDArray
 
 from analysis.executor import Executor, InlineExecutor, Job, Progress
 from analysis.model.apparatus import ApparatusModel, Cloud
+from analysis.model.cache import ModelCache
 from analysis.model.montecarlo import (
     CloudPhases,
     Parameter,
     cloud_phases,
-    model_for,
     reference_detuning_hz,
     residual_per_atom,
-    share_model,
     signal_phase_rad,
     standard_normals,
 )
@@ -52,7 +49,6 @@ from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import Clouds
 
 Array = NDArray[np.float64]
-PHASES_PER_PROCESS = 256  # cached cloud phases (~25 kB each at 1000 atoms)
 
 
 @dataclass(frozen=True)
@@ -138,7 +134,8 @@ def _difference(up: Array, dw: Array) -> tuple[Array, Array]:
 class StudyTask:
     """One job: the five values of one parameter in one repetition."""
 
-    config_json: str  # ApparatusConfig.model_dump_json(): the model (cached per process)
+    config_json: str  # ApparatusConfig.model_dump_json(): the model's key in ``models``
+    models: ModelCache  # the plan's (a worker's replica of it, in another process)
     parameter: Parameter
     repetition: np.random.SeedSequence  # the repetition's common random numbers
     settings: MonteCarloSettings
@@ -158,10 +155,6 @@ class TaskResult:
     phi_rad: float  # |Phi|, the single-particle signal
 
 
-_phases: OrderedDict[tuple[object, ...], CloudPhases] = OrderedDict()
-_phases_lock = threading.Lock()
-
-
 def _cloud_key(cloud: Cloud, clouds: Clouds) -> tuple[object, ...]:
     """What the atoms of one cloud depend on (given the normals)."""
     off = clouds.upper if cloud == "upper" else clouds.lower
@@ -172,28 +165,25 @@ def _cloud_key(cloud: Cloud, clouds: Clouds) -> tuple[object, ...]:
 def _task_phases(
     task: StudyTask, model: ApparatusModel, clouds: Clouds, nu0_hz: float
 ) -> list[CloudPhases]:
-    """Upper and lower cloud phases of ``clouds`` with the task's normals, cached per process
-    (a pure function of the key, so the cache never changes a result)."""
+    """Upper and lower cloud phases of ``clouds`` with the task's normals, kept in the task's
+    ``models.results`` (a pure function of the key, so the cache never changes a result)."""
     s = task.settings
     rep = task.repetition
     base = (task.config_json, rep.entropy, rep.spawn_key, s.n_atoms, s.sampling, task.magnetic)
+    memo = task.models.results
     out = []
     xi: dict[str, Array] = {}
     for cloud in ("upper", "lower"):
-        key = (*base, _cloud_key(cloud, clouds))
-        with _phases_lock:
-            hit = _phases.get(key)
-            if hit is not None:
-                _phases.move_to_end(key)
+        key = ("cloud phases", *base, _cloud_key(cloud, clouds))
+        hit = memo.get(key)
         if hit is None:
             if not xi:
                 rng = np.random.default_rng(rep)
                 xi = {c: standard_normals(rng, s.n_atoms, s.sampling) for c in ("upper", "lower")}
-            hit = cloud_phases(model, cloud, xi[cloud], clouds, nu0_hz, task.magnetic)
-            with _phases_lock:
-                _phases[key] = hit
-                while len(_phases) > PHASES_PER_PROCESS:
-                    _phases.popitem(last=False)
+            hit = memo.put(
+                key, cloud_phases(model, cloud, xi[cloud], clouds, nu0_hz, task.magnetic)
+            )
+        assert isinstance(hit, CloudPhases)
         out.append(hit)
     return out
 
@@ -207,7 +197,7 @@ def run_task(task: StudyTask) -> TaskResult:
     """Phases of both clouds at each of the parameter's five values, reduced to run means.
     The model (field maps) and Delta nu_0 are computed here, in the worker, not by the planner:
     deterministic functions of the config, so identical on every executor."""
-    model = model_for(task.config_json)
+    model = task.models.model_from_json(task.config_json)
     nu0 = reference_detuning_hz(model)
     base = model.cfg.clouds
     offsets = task.settings.offsets_rel
@@ -246,15 +236,20 @@ class StudyPlan:
         parameters: Iterable[Parameter],
         settings: MonteCarloSettings | None = None,
         magnetic: bool = False,
+        models: ModelCache | None = None,
     ) -> StudyPlan:
         """Jobs for ``parameters`` over ``settings.n_seeds`` repetitions; ``magnetic`` adds
-        Phi_B (per-atom Zeeman phase; ~10x the cost of gravity). Nothing is computed here: the
-        workers build the model, so planning does not hold them up."""
+        Phi_B (per-atom Zeeman phase; ~10x the cost of gravity). ``models`` (default: a cache
+        of the plan's own) keeps ``model`` for the jobs run inline. Nothing is computed here:
+        the workers build the model, so planning does not hold them up."""
         settings = settings or MonteCarloSettings()
         params = tuple(parameters)
-        key = share_model(model)
+        models = models if models is not None else ModelCache()
+        key = models.add(model)
         reps = np.random.SeedSequence(settings.seed).spawn(settings.n_seeds)
-        tasks = tuple(StudyTask(key, p, rep, settings, magnetic) for p in params for rep in reps)
+        tasks = tuple(
+            StudyTask(key, models, p, rep, settings, magnetic) for p in params for rep in reps
+        )
         return cls(model, params, settings, magnetic, tasks)
 
     def jobs(self) -> list[Job[TaskResult]]:
@@ -306,9 +301,11 @@ def sensitivity_study(
     magnetic: bool = False,
     progress: Progress | None = None,
     executor: Executor | None = None,
+    models: ModelCache | None = None,
 ) -> SensitivityStudy:
     """Vary each parameter over its values (others central) with common random numbers, for
     ``settings.n_seeds`` repetitions (the first reported, all for the resolutions), on
-    ``executor`` (default: this process); ``progress(done, total)`` after each job."""
-    plan = StudyPlan.create(model, parameters, settings, magnetic)
+    ``executor`` (default: this process); ``progress(done, total)`` after each job; the jobs'
+    models and cloud phases in ``models`` (default: the plan's own)."""
+    plan = StudyPlan.create(model, parameters, settings, magnetic, models)
     return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))

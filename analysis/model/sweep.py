@@ -8,10 +8,10 @@ Per design point, one Monte Carlo run (montecarlo.run) gives Phi_r at each compe
 with its standard error (independent atoms: exact for plain sampling), Phi_B if asked, and
 |Phi| (divide a phase by it for G units). Cloud fields (``clouds.*``) vary with the model and
 the reference detuning Delta nu_0 of the base config, as in the sensitivity study; any other
-field gives the point its own model and Delta nu_0 (models are cached per worker process, so
-keep such axes first in a factorial). Point i draws its atoms from
-``SeedSequence(seed).spawn(n_points)[i]``: the results do not depend on the chunking, the
-executor or the number of workers.
+field gives the point its own model and Delta nu_0 (models are kept in the sweep's ModelCache,
+a replica of it per worker process, analysis.model.cache: keep such axes first in a factorial).
+Point i draws its atoms from ``SeedSequence(seed).spawn(n_points)[i]``: the results do not
+depend on the chunking, the executor or the number of workers.
 """
 
 from __future__ import annotations
@@ -26,13 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.executor import Job
-from analysis.model.montecarlo import (
-    Sampling,
-    model_for,
-    reference_detuning_hz,
-    run,
-    signal_phase_rad,
-)
+from analysis.model.cache import ModelCache
+from analysis.model.montecarlo import Sampling, reference_detuning_hz, run, signal_phase_rad
 from gctl.config.loader import apply_overrides, validate
 from gctl.config.schema import ApparatusConfig
 
@@ -121,6 +116,7 @@ class Chunk:
     values: tuple[tuple[float, ...], ...]  # their coordinates
     seeds: tuple[np.random.SeedSequence, ...]  # their random streams
     settings: SweepSettings
+    models: ModelCache  # the sweep's (a worker's replica of it, in another process)
 
 
 def run_chunk(chunk: Chunk) -> dict[str, list[Any]]:
@@ -130,7 +126,7 @@ def run_chunk(chunk: Chunk) -> dict[str, list[Any]]:
     cols: dict[str, list[Any]] = {}
     for point, values, seed in zip(chunk.points, chunk.values, chunk.seeds, strict=True):
         cfg = point_config(chunk.base, chunk.keys, values)
-        model = model_for(cfg.model_copy(update={"clouds": base_clouds}).model_dump_json())
+        model = chunk.models.model(cfg.model_copy(update={"clouds": base_clouds}))
         nu0 = reference_detuning_hz(model)
         rng = np.random.default_rng(seed)
         r = run(model, rng, s.offsets_rel, cfg.clouds, s.n_atoms, s.magnetic, nu0, s.sampling)
@@ -202,8 +198,12 @@ class Sweep:
             "chunk_size": self.chunk_size,
         }
 
-    def jobs(self, skip: Collection[int] = ()) -> list[tuple[int, Job[dict[str, list[Any]]]]]:
-        """(task id, job) of every chunk not in ``skip``."""
+    def jobs(
+        self, skip: Collection[int] = (), models: ModelCache | None = None
+    ) -> list[tuple[int, Job[dict[str, list[Any]]]]]:
+        """(task id, job) of every chunk not in ``skip``, their models kept in ``models``
+        (default: a cache of their own)."""
+        models = models if models is not None else ModelCache()
         seeds = np.random.SeedSequence(self.settings.seed).spawn(len(self.points))
         base = self.base.model_dump(mode="json")
         keys = tuple(a.key for a in self.axes)
@@ -220,6 +220,7 @@ class Sweep:
                 tuple(tuple(float(v) for v in self.points[i]) for i in idx),
                 tuple(seeds[i] for i in idx),
                 self.settings,
+                models,
             )
             out.append((t, partial(run_chunk, chunk)))
         return out

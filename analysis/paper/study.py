@@ -18,6 +18,7 @@ from typing import Any
 
 from analysis.executor import Executor, InlineExecutor, Job, Progress
 from analysis.model.apparatus import ApparatusModel
+from analysis.model.cache import ModelCache
 from analysis.model.coil_optimize import (
     LengthOptimum,
     PositionOptimum,
@@ -114,11 +115,17 @@ class SensitivitiesPlan:
 
     @classmethod
     def create(
-        cls, model: ApparatusModel, settings: MonteCarloSettings | None = None
+        cls,
+        model: ApparatusModel,
+        settings: MonteCarloSettings | None = None,
+        models: ModelCache | None = None,
     ) -> SensitivitiesPlan:
+        """Both studies' jobs, their models and cloud phases in ``models`` (default: a cache
+        of the plan's own, shared by the two)."""
+        models = models if models is not None else ModelCache()
         grid = table_for(model)
-        phi_r = StudyPlan.create(model, paper_parameters(grid), settings)
-        phi_b = StudyPlan.create(model, paper_parameters(3), settings, magnetic=True)
+        phi_r = StudyPlan.create(model, paper_parameters(grid), settings, models=models)
+        phi_b = StudyPlan.create(model, paper_parameters(3), settings, True, models)
         return cls(model.cfg, 5 if grid == 2 else 6, phi_r, phi_b)
 
     def jobs(self) -> list[Job[Any]]:
@@ -135,10 +142,11 @@ def sensitivities(
     settings: MonteCarloSettings | None = None,
     progress: Progress | None = None,
     executor: Executor | None = None,
+    models: ModelCache | None = None,
 ) -> Sensitivities:
     """Phi_r over the config's table of parameters, Phi_B over Table 3's, on ``executor``
-    (default: this process)."""
-    plan = SensitivitiesPlan.create(model, settings)
+    (default: this process), models and cloud phases in ``models`` (default: the plan's)."""
+    plan = SensitivitiesPlan.create(model, settings, models)
     return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))
 
 

@@ -113,12 +113,13 @@ def run_tables(
     z0: str,
     label: str,
     executor: Any,
+    models: Any,
     optimization: Any | None = None,
 ) -> Any:
     """Optimizers (unless given) and the Monte Carlo at the config's or the stationary z0, as
     one batch of jobs on ``executor`` (two for the stationary z0, which needs the optimizer
-    first), with progress bars on stderr."""
-    from analysis.model.apparatus import ApparatusModel
+    first), the model from ``models`` (the command's ModelCache), with progress bars on
+    stderr."""
     from analysis.paper.study import (
         Optimization,
         PaperTables,
@@ -134,7 +135,7 @@ def run_tables(
                 optimization = Optimization(*executor.map(jobs, bar))
             jobs = []
         cfg = with_z0(cfg, optimization.design.z0_at_config.z0_m)
-    plan = SensitivitiesPlan.create(ApparatusModel(cfg), settings)
+    plan = SensitivitiesPlan.create(models.model(cfg), settings, models)
     what = "optimizers + Monte Carlo" if jobs else "Monte Carlo"
     with progress_bar(f"{label}: {what}") as bar:
         results = executor.map([*jobs, *plan.jobs()], bar)
@@ -147,7 +148,9 @@ def cmd_tables(args: argparse.Namespace) -> int:
     settings = _settings(args)
     # The workers start before this process imports the model (run_tables): both import at once.
     with executor_from_args(args, PRELOAD) as executor:
-        result = run_tables(cfg, settings, args.z0, cfg.name, executor)
+        from analysis.model.cache import ModelCache
+
+        result = run_tables(cfg, settings, args.z0, cfg.name, executor, ModelCache())
     from analysis.paper.study import write_tables
 
     paths = write_tables(result, args.out) if args.out is not None else []
@@ -181,12 +184,21 @@ def cmd_paper_report(args: argparse.Namespace) -> int:
     settings = _settings(args)
     results = {}
     with executor_from_args(args, PRELOAD) as ex:
+        from analysis.model.cache import ModelCache
+
+        models = ModelCache()
         for preset in ("config1", "config2"):
             cfg = load_apparatus(preset)
-            first = run_tables(cfg, settings, "config", f"{preset} (config z0)", ex)
+            first = run_tables(cfg, settings, "config", f"{preset} (config z0)", ex, models)
             results[(preset, "config")] = first
             results[(preset, "stationary")] = run_tables(
-                cfg, settings, "stationary", f"{preset} (stationary z0)", ex, first.optimization
+                cfg,
+                settings,
+                "stationary",
+                f"{preset} (stationary z0)",
+                ex,
+                models,
+                first.optimization,
             )
     from analysis.paper.comparison import write_report
 
