@@ -4,6 +4,7 @@ LocalCluster (sensitivity tables and sweeps); job order, progress, and clean shu
 from __future__ import annotations
 
 import os
+import time
 from collections.abc import Iterator
 from functools import partial
 from pathlib import Path
@@ -15,8 +16,10 @@ import yaml
 
 from analysis.executor import WORKER_CONFIG, DaskExecutor, Executor, InlineExecutor, PoolExecutor
 from analysis.model.apparatus import ApparatusModel
+from analysis.model.cache import ModelCache
 from analysis.model.sweep import Axis, Sweep, SweepSettings
 from analysis.paper.study import Sensitivities, sensitivities
+from gctl.config import ApparatusConfig
 from gctl.config.montecarlo import MonteCarloSettings
 
 SETTINGS = MonteCarloSettings(n_atoms=60, n_seeds=2)
@@ -122,6 +125,25 @@ def test_pool_with_and_without_a_fork_server(
         assert all(loaded for _, loaded in ex.map([partial(_module_loaded, "wave")] * 4))
         env = ex.map([partial(_env, "GCTL_TEST_POOL_ENV")] * 4)
         assert env == [f"set after the first pool {fork_server}"] * 4
+
+
+def _model_in_worker(models: ModelCache, config_json: str) -> tuple[int, int]:
+    time.sleep(0.02)  # spread the jobs over the workers
+    return os.getpid(), id(models.model_from_json(config_json))
+
+
+def test_a_worker_builds_each_model_once_per_cache(pool: Executor, cfg2: ApparatusConfig) -> None:
+    """Every job of one cache gets the worker's one model of the config; another cache, another
+    model."""
+    key = cfg2.model_dump_json()
+    first, second = ModelCache(), ModelCache()
+    seen = pool.map([partial(_model_in_worker, first, key) for _ in range(8)])
+    by_pid: dict[int, set[int]] = {}
+    for pid, model in seen:
+        by_pid.setdefault(pid, set()).add(model)
+    assert all(len(models) == 1 for models in by_pid.values())
+    again = dict(pool.map([partial(_model_in_worker, second, key) for _ in range(8)]))
+    assert all(again[pid] not in by_pid[pid] for pid in again if pid in by_pid)
 
 
 def test_cpu_count_with_and_without_an_affinity_set(monkeypatch: pytest.MonkeyPatch) -> None:
