@@ -19,7 +19,6 @@ from typing import Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model import interferometer, kernels, trajectories
 from analysis.model.fieldmap_cache import cached_build, cached_float
 from analysis.model.geometry import CylinderGroup, Cylinders, barycentric_shift_m, expand
 from analysis.model.gravity import ExactField, FastField
@@ -46,8 +45,8 @@ Cloud = Literal["upper", "lower"]
 Position = Literal["close", "far"]
 log = logging.getLogger(__name__)
 # The code behind the field-map check (a cached result is keyed by it): the probe atoms and the
-# check here, the phase integrals, the compiled map.
-CHECK_CODE = (sys.modules[__name__], interferometer, kernels, trajectories)
+# check here, and every project module this one imports (the phase integrals, the compiled map).
+CHECK_CODE = (sys.modules[__name__],)
 
 # Order of the standard-normal rows used to draw a cloud (common random numbers rely on it).
 NORMAL_ROWS = ("x", "y", "z", "vx", "vy", "vz")

@@ -5,16 +5,20 @@ A map is stored as ``<sha256>.npz`` under ``$GCTL_CACHE_DIR`` (default
 ``$XDG_CACHE_HOME/gctl/fieldmaps``, i.e. ``~/.cache/gctl/fieldmaps``; ``GCTL_CACHE_DIR=off``
 disables the cache). The key hashes everything the map depends on: every cylinder's numbers
 (bytes), G, the azimuth nodes, the tabulated interval, order, nodes, segment and r_max, and
-the source of the modules that compute it (fieldmap, gravity, cylinder), so an edit to the
-physics code never reads an old map. Writes are atomic (temporary file, then
-``os.replace``); an unreadable or inconsistent file is rebuilt and replaced. A loaded map is
-the very arrays the build wrote, so results are bit-identical with and without the cache.
+the source of the modules that compute it: fieldmap, gravity, cylinder and every project module
+they import, transitively (``code_modules``: read from their import statements, not listed by
+hand), so an edit to any code a map depends on never reads an old map. Writes are atomic
+(temporary file, then ``os.replace``); an unreadable or inconsistent file is rebuilt and
+replaced. A loaded map is the very arrays the build wrote, so results are bit-identical with and
+without the cache.
 """
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import hashlib
+import importlib.util
 import os
 import tempfile
 import zipfile
@@ -32,7 +36,8 @@ from analysis.model.fieldmap import FieldMap
 from analysis.model.gravity import ExactField
 
 ENV = "GCTL_CACHE_DIR"
-_CODE = (fieldmap, gravity, cylinder)  # the modules whose results a map holds
+_CODE = (fieldmap, gravity, cylinder)  # the modules whose results a map holds (and theirs)
+PROJECT = ("analysis", "gctl", "sim_backend")  # top-level packages whose code keys results
 
 
 def cache_dir() -> Path | None:
@@ -46,12 +51,51 @@ def cache_dir() -> Path | None:
     return Path(base) / "gctl" / "fieldmaps"
 
 
+def _origin(name: str) -> Path | None:
+    """The source file of module ``name``, None if there is no such module."""
+    try:
+        spec = importlib.util.find_spec(name)
+    except (ImportError, ValueError):  # a parent is not a package, or the name is empty
+        return None
+    if spec is None or spec.origin is None or not spec.origin.endswith(".py"):
+        return None
+    return Path(spec.origin)
+
+
+def _imports(path: Path) -> set[str]:
+    """Project modules named by the import statements of ``path``, wherever they stand
+    (``from pkg import name`` names the submodule ``pkg.name`` if there is one, else ``pkg``)."""
+    found = set()
+    for node in ast.walk(ast.parse(path.read_bytes(), str(path))):
+        if isinstance(node, ast.Import):
+            found |= {alias.name for alias in node.names}
+        elif isinstance(node, ast.ImportFrom) and node.module and not node.level:
+            for alias in node.names:
+                sub = f"{node.module}.{alias.name}"
+                found.add(sub if _origin(sub) is not None else node.module)
+    return {n for n in found if n.split(".")[0] in PROJECT}
+
+
+def code_modules(roots: Sequence[ModuleType]) -> dict[str, Path]:
+    """``roots`` and every project module they import, transitively: name -> source file."""
+    todo = [m.__name__ for m in roots]
+    out: dict[str, Path] = {}
+    while todo:
+        name = todo.pop()
+        path = None if name in out else _origin(name)
+        if path is None:
+            continue
+        out[name] = path
+        todo += sorted(_imports(path) - out.keys())
+    return out
+
+
 @cache
-def _code_digest(modules: tuple[ModuleType, ...]) -> bytes:
+def _code_digest(roots: tuple[ModuleType, ...]) -> bytes:
+    """sha256 over the name and source of every module in ``code_modules(roots)``."""
     h = hashlib.sha256()
-    for module in modules:
-        assert module.__file__ is not None
-        h.update(Path(module.__file__).read_bytes())
+    for name, path in sorted(code_modules(roots).items()):
+        h.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.digest()
 
 
@@ -70,7 +114,8 @@ def _update(h: Any, part: object) -> None:
 
 def key_of(parts: Sequence[object], modules: Sequence[ModuleType]) -> str:
     """sha256 of ``parts`` (arrays by their bytes, dataclasses of arrays field by field, other
-    values by repr) and of the source of ``modules``."""
+    values by repr) and of the source of ``modules`` and of the project modules they import,
+    transitively."""
     h = hashlib.sha256(_code_digest(tuple(modules)))
     for part in parts:
         _update(h, part)

@@ -3,6 +3,10 @@ geometry, arguments or code gives another key, a damaged file is rebuilt, and it
 
 from __future__ import annotations
 
+import os
+import shutil
+import subprocess
+import sys
 from dataclasses import replace
 from pathlib import Path
 
@@ -12,7 +16,7 @@ import pytest
 from analysis.model import cylinder, fieldmap, fieldmap_cache, gravity
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.fieldmap import FieldMap
-from analysis.model.fieldmap_cache import cached_build, cached_float, key_of
+from analysis.model.fieldmap_cache import cached_build, cached_float, code_modules, key_of
 from analysis.model.geometry import Cylinders
 from analysis.model.gravity import ExactField
 from gctl.config import ApparatusConfig
@@ -59,7 +63,7 @@ def test_key_follows_geometry_arguments_and_code(field: ExactField, cache: Path)
     assert cached_build(field, *ARGS[:-1], 0.011)[1] != key
     parts = (field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *ARGS)
     assert key_of(parts, (fieldmap, gravity, cylinder)) == key
-    assert key_of(parts, (fieldmap, gravity)) != key  # other code, other key
+    assert key_of(parts, (cylinder,)) != key  # other code, other key
 
 
 def test_damaged_file_is_rebuilt(field: ExactField, cache: Path) -> None:
@@ -93,3 +97,53 @@ def test_model_phases_identical_with_a_warm_cache(cfg2: ApparatusConfig, cache: 
     src_cold, src_warm = cold.source("close"), warm.source("close")
     assert src_cold is not None and src_warm is not None
     assert src_warm.map_check_rad == src_cold.map_check_rad
+
+
+def test_code_is_every_project_module_imported_transitively() -> None:
+    """Read from the import statements: cylinder's quadrature (trajectories) and gravity's
+    geometry are in a map's code; imports inside functions count too; numpy does not."""
+    assert set(code_modules((fieldmap, gravity, cylinder))) == {
+        f"analysis.model.{m}"
+        for m in ("fieldmap", "gravity", "cylinder", "geometry", "trajectories")
+    }
+    from analysis import ellipse
+
+    assert "analysis.ellipse_bayes" in code_modules((ellipse,))  # imported in a function
+
+
+_KEY_SCRIPT = """
+from analysis.model import fieldmap_cache
+print(fieldmap_cache.key_of(("map",), fieldmap_cache._CODE))
+"""
+
+
+def _map_code_key(root: Path) -> str:
+    """The code part of a field map's key, computed by a fresh interpreter on the copy of the
+    project at ``root``."""
+    out = subprocess.run(
+        [sys.executable, "-c", _KEY_SCRIPT],
+        cwd=root,
+        env={**os.environ, "PYTHONPATH": str(root)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=True,
+    )
+    return out.stdout.strip()
+
+
+def test_editing_a_dependency_of_the_maps_changes_their_key(tmp_path: Path) -> None:
+    """cylinder takes its Gauss-Legendre nodes from trajectories: an edit there must not
+    reuse old maps; an edit to a module the maps do not import (magnetic) keeps them."""
+    project = Path(fieldmap.__file__).parents[2]
+    for package in ("analysis", "gctl"):
+        shutil.copytree(
+            project / package, tmp_path / package, ignore=shutil.ignore_patterns("__pycache__")
+        )
+    before = _map_code_key(tmp_path)
+    magnetic = tmp_path / "analysis" / "model" / "magnetic.py"
+    magnetic.write_text(magnetic.read_text() + "\n# unrelated edit\n")
+    assert _map_code_key(tmp_path) == before
+    trajectories = tmp_path / "analysis" / "model" / "trajectories.py"
+    trajectories.write_text(trajectories.read_text() + "\n# edit\n")
+    assert _map_code_key(tmp_path) != before
