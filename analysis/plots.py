@@ -10,10 +10,19 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.figure import Figure
 
 from analysis.campaign import CampaignResult
 
 COLORS = {"close": "tab:red", "far": "tab:blue"}
+
+
+def _save(fig: Figure, path: Path) -> Path:
+    """Lay ``fig`` out, write it to ``path`` (PNG, 110 dpi) and close it."""
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path
 
 
 def plot_ellipses(result: CampaignResult, path: Path, n_blocks: int = 4) -> Path:
@@ -44,10 +53,7 @@ def plot_ellipses(result: CampaignResult, path: Path, n_blocks: int = 4) -> Path
         ax.set_xlabel("P lower")
         ax.set_ylabel("P upper")
         ax.set_aspect("equal", adjustable="datalim")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_phases(result: CampaignResult, path: Path) -> Path:
@@ -72,10 +78,7 @@ def plot_phases(result: CampaignResult, path: Path) -> Path:
     ax.set_xlabel("time since first block (s)")
     ax.set_ylabel("ellipse phase (rad)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_allan(result: CampaignResult, path: Path) -> Path:
@@ -88,10 +91,7 @@ def plot_allan(result: CampaignResult, path: Path) -> Path:
     ax.set_xlabel("tau (s)")
     ax.set_ylabel("Allan deviation of Phi_r^FC (rad)")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_budget(result: CampaignResult, path: Path) -> Path:
@@ -102,10 +102,7 @@ def plot_budget(result: CampaignResult, path: Path) -> Path:
         ax.barh([b.parameter for b in lines], [b.g_rel * 1e6 for b in lines], color="tab:gray")
         ax.set_xscale("log")
     ax.set_xlabel("|dG/G| (ppm)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def write_plots(result: CampaignResult, out_dir: Path) -> list[Path]:
