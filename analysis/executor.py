@@ -32,16 +32,16 @@ import signal
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
 from multiprocessing import get_all_start_methods, get_context, parent_process
 from types import TracebackType
 from typing import Any, Literal, TypeVar
 
+from analysis.model.jobs import Job, Progress
+
 R = TypeVar("R")
-Job = Callable[[], R]
-Progress = Callable[[int, int], object]  # (jobs done, jobs in all)
 ExecutorKind = Literal["local", "dask-local"]
 
 

@@ -7,11 +7,12 @@ runs of a parameter differ only by the parameter and the sampling noise of max-m
 cancels. Repetition k draws from ``SeedSequence(seed).spawn(n_seeds)[k]``.
 
 The study is split into jobs, one per (parameter, repetition) (``StudyPlan``), that run on any
-``analysis.executor.Executor``: a job carries its config as JSON, the plan's ModelCache (a
-worker builds the model once, in its replica of the cache: analysis.model.cache) and its
-repetition's SeedSequence, so the figures do not depend on the executor or the number of
-workers. Cloud phases are kept in the cache's ``results``, so runs whose cloud is unchanged (the
-upper cloud while z_dw varies, the centre run of every parameter) are computed once per worker.
+runner (analysis.model.jobs; e.g. an ``analysis.executor.Executor``): a job carries its config
+as JSON, the plan's ModelCache (a worker builds the model once, in its replica of the cache:
+analysis.model.cache) and its repetition's SeedSequence, so the figures do not depend on the
+executor or the number of workers. Cloud phases are kept in the cache's ``results``, so runs
+whose cloud is unchanged (the upper cloud while z_dw varies, the centre run of every parameter)
+are computed once per worker.
 
 Figures per parameter, from the five values x_k and the run means y_k (first repetition):
 - max-minus-min of Phi_r (per compensation offset) and of Phi_B, in rad; / |Phi| gives G units;
@@ -33,9 +34,9 @@ from functools import partial
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.executor import Executor, InlineExecutor, Job, Progress
 from analysis.model.apparatus import ApparatusModel, Cloud
 from analysis.model.cache import ModelCache
+from analysis.model.jobs import Job, Progress, Runner, run_inline
 from analysis.model.montecarlo import (
     CloudPhases,
     Parameter,
@@ -300,7 +301,7 @@ def sensitivity_study(
     settings: MonteCarloSettings | None = None,
     magnetic: bool = False,
     progress: Progress | None = None,
-    executor: Executor | None = None,
+    executor: Runner | None = None,
     models: ModelCache | None = None,
 ) -> SensitivityStudy:
     """Vary each parameter over its values (others central) with common random numbers, for
@@ -308,4 +309,5 @@ def sensitivity_study(
     ``executor`` (default: this process); ``progress(done, total)`` after each job; the jobs'
     models and cloud phases in ``models`` (default: the plan's own)."""
     plan = StudyPlan.create(model, parameters, settings, magnetic, models)
-    return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))
+    run = executor.map if executor is not None else run_inline
+    return plan.assemble(run(plan.jobs(), progress))

@@ -25,8 +25,8 @@ from typing import Any, Literal
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.executor import Job
 from analysis.model.cache import ModelCache
+from analysis.model.jobs import Job
 from analysis.model.montecarlo import Sampling, reference_detuning_hz, run, signal_phase_rad
 from gctl.config.loader import apply_overrides, validate
 from gctl.config.schema import ApparatusConfig

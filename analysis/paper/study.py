@@ -16,7 +16,6 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
-from analysis.executor import Executor, InlineExecutor, Job, Progress
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.cache import ModelCache
 from analysis.model.coil_optimize import (
@@ -26,6 +25,7 @@ from analysis.model.coil_optimize import (
     optimize_short_position,
 )
 from analysis.model.gradiometer_optimize import GradiometerDesign, design_gradiometer
+from analysis.model.jobs import Job, Progress, Runner, run_inline
 from analysis.model.sensitivity import SensitivityStudy, StudyPlan
 from analysis.paper.files import plot_sensitivities, write_table
 from analysis.paper.parameters import paper_parameters, table_for
@@ -141,13 +141,14 @@ def sensitivities(
     model: ApparatusModel,
     settings: MonteCarloSettings | None = None,
     progress: Progress | None = None,
-    executor: Executor | None = None,
+    executor: Runner | None = None,
     models: ModelCache | None = None,
 ) -> Sensitivities:
     """Phi_r over the config's table of parameters, Phi_B over Table 3's, on ``executor``
     (default: this process), models and cloud phases in ``models`` (default: the plan's)."""
     plan = SensitivitiesPlan.create(model, settings, models)
-    return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))
+    run = executor.map if executor is not None else run_inline
+    return plan.assemble(run(plan.jobs(), progress))
 
 
 @dataclass(frozen=True)
