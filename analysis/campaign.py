@@ -28,6 +28,7 @@ from analysis.gvalue import (
     GResult,
     extract_g,
 )
+from analysis.model.cache import ModelCache
 from analysis.predict import ModelPredictor
 from gctl.config.loader import ConfigError, validate
 from gctl.config.schema import ApparatusConfig
@@ -168,13 +169,17 @@ def reduce_measurement(blocks: list[BlockPhase], pattern: str, model: CampaignMo
 
 
 def analyze(
-    log: CampaignLog, method: Method = "direct", settings: AnalysisSettings | None = None
+    log: CampaignLog,
+    method: Method = "direct",
+    settings: AnalysisSettings | None = None,
+    models: ModelCache | None = None,
 ) -> CampaignResult:
-    """Reduce a campaign log to Delta nu_0, Phi_r^FC and G."""
+    """Reduce a campaign log to Delta nu_0, Phi_r^FC and G (the model from ``models``, the
+    caller's cache, if given)."""
     if log.n_shots == 0:
         raise AnalysisError(f"{log.path}: the log holds no shots")
     cfg = apparatus_from_log(log)
-    model = CampaignModel(cfg, settings or AnalysisSettings())
+    model = CampaignModel(cfg, settings or AnalysisSettings(), models)
     blocks = fit_blocks(log, method)
     predictor = logged_predictor(log, cfg, model)
     scans = []

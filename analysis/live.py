@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from analysis.blocks import BlockPhase, fit_block, reduce_scan
 from analysis.campaign import reduce_measurement
 from analysis.gvalue import AnalysisSettings, CampaignModel, GResult
+from analysis.model.cache import ModelCache
 from analysis.predict import POSITIONS, ModelPredictor
 from gctl.config.schema import ApparatusConfig
 from gctl.errors import FitError
@@ -52,9 +53,10 @@ class LiveCampaignAnalysis:
         pattern: str,
         k_signs: tuple[int, ...],
         settings: AnalysisSettings | None = None,
+        models: ModelCache | None = None,
     ) -> None:
         settings = (settings or AnalysisSettings()).model_copy(update={"systematics": False})
-        self.model = CampaignModel(cfg, settings)
+        self.model = CampaignModel(cfg, settings, models)
         self.predictor = predictor
         self.pattern = pattern
         self.k_signs = k_signs

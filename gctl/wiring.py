@@ -13,6 +13,7 @@ import zenoh
 
 from analysis.gvalue import AnalysisSettings
 from analysis.live import LiveCampaignAnalysis
+from analysis.model.cache import ModelCache
 from analysis.predict import ModelPredictor
 from gctl.config.schema import ApparatusConfig
 from gctl.protocol.client import DEFAULT_TIMEOUTS_S, RigClient
@@ -24,14 +25,20 @@ def analysis_ports(
     plan: CampaignPlan,
     cfg: ApparatusConfig,
     settings: AnalysisSettings | None = None,
+    models: ModelCache | None = None,
     predictor: ModelPredictor | None = None,
 ) -> Ports:
     """The model predictor (``plan.model_atoms``, ``plan.model_seed``) and the live analysis
-    (the running G with ``settings``, default AnalysisSettings()) of a campaign of ``plan``."""
-    predictor = predictor or ModelPredictor(cfg, plan.model_atoms, plan.model_seed)
+    (the running G with ``settings``, default AnalysisSettings()) of a campaign of ``plan``,
+    on one model from ``models`` (the caller's cache, e.g. shared with the end-of-run
+    analysis; default: a cache of their own)."""
+    models = models or ModelCache()
+    if predictor is None:
+        predictor = ModelPredictor(cfg, plan.model_atoms, plan.model_seed, models.model(cfg))
     m = plan.measurement
     k_signs = (m.k_sign, -m.k_sign) if m.k_reversal else (m.k_sign,)
-    return Ports(predictor, LiveCampaignAnalysis(cfg, predictor, m.pattern, k_signs, settings))
+    live = LiveCampaignAnalysis(cfg, predictor, m.pattern, k_signs, settings, models)
+    return Ports(predictor, live)
 
 
 def zenoh_rig(session: zenoh.Session, plan: CampaignPlan) -> RigClient:

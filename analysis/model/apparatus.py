@@ -3,21 +3,24 @@
 ``ApparatusModel(cfg)`` holds the derived constants (k_eff, recoil, quadrature) and one gravity
 field per source-mass position (built on first use). Per-atom phases follow the sign convention
 of interferometer.py; a gradiometer phase is upper-cloud mean minus lower-cloud mean.
+
+This is where the config meets the physics: the modules below (trajectories, geometry, gravity,
+magnetic, ...) take plain numbers, arrays and their own small dataclasses, and the functions
+here (``timing_of``, ``cylinders_at``, ``coil_system``) translate the config into them.
 """
 
 from __future__ import annotations
 
 import logging
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.model import interferometer, kernels, trajectories
 from analysis.model.fieldmap_cache import cached_build, cached_float
-from analysis.model.geometry import Cylinders, cylinders_at
+from analysis.model.geometry import CylinderGroup, Cylinders, barycentric_shift_m, expand
 from analysis.model.gravity import ExactField, FastField
 from analysis.model.interferometer import (
     compensation_phase_rad,
@@ -25,20 +28,81 @@ from analysis.model.interferometer import (
     potential_phase_rad,
 )
 from analysis.model.kernels import CompiledFieldMap
-from analysis.model.magnetic import zeeman_phase_rad
+from analysis.model.magnetic import CoilSystem, SolenoidCoil, zeeman_phase_rad
 from analysis.model.trajectories import Atoms, Quadrature, Timing, apogee_height, mean_height_at
-from gctl.config.schema import ApparatusConfig, Clouds, Coils
+from gctl.config.schema import (
+    ApparatusConfig,
+    Clouds,
+    Coils,
+    Element,
+    MassPosition,
+    Solenoid,
+    SourceMass,
+)
 
 Array = NDArray[np.float64]
 Cloud = Literal["upper", "lower"]
 Position = Literal["close", "far"]
 log = logging.getLogger(__name__)
 # The code behind the field-map check (a cached result is keyed by it): the probe atoms and the
-# check here, the phase integrals, the compiled map.
-CHECK_CODE = (sys.modules[__name__], interferometer, kernels, trajectories)
+# check here, and every project module this one imports (the phase integrals, the compiled map).
+CHECK_CODE = (sys.modules[__name__],)
 
 # Order of the standard-normal rows used to draw a cloud (common random numbers rely on it).
 NORMAL_ROWS = ("x", "y", "z", "vx", "vy", "vz")
+
+
+def timing_of(cfg: ApparatusConfig) -> Timing:
+    """T, g and the signed recoil v_rec = k_sign hbar k_eff / m of the config."""
+    c, i = cfg.constants, cfg.interferometer
+    v_rec_m_s = i.k_sign * c.hbar_J_s * cfg.k_eff_rad_m / c.m_atom_kg
+    return Timing(i.T_s, cfg.environment.g_m_s2, v_rec_m_s)
+
+
+def cylinder_group(el: Element) -> CylinderGroup:
+    """One config element as a geometry.CylinderGroup (a cavity: negative density)."""
+    offsets = el.density_offsets_rel
+    return CylinderGroup(
+        radius_outer_m=el.radius_outer_m,
+        radius_inner_m=el.radius_inner_m,
+        height_m=el.height_m,
+        density_kg_m3=el.density_kg_m3 * (-1.0 if el.subtract else 1.0),
+        x_m=el.x_m,
+        y_m=el.y_m,
+        z_m=el.z_m,
+        n_z=el.n_z,
+        pitch_z_m=el.pitch_z_m,
+        n_phi=el.n_phi,
+        ring_radius_m=el.ring_radius_m,
+        phi0_deg=el.phi0_deg,
+        density_offsets_rel=None if offsets is None else tuple(offsets),
+    )
+
+
+def cylinders_at(source: SourceMass, position: MassPosition) -> Cylinders:
+    """The source mass at a named position, in the source-mass frame (close barycenter = 0,
+    unless the config's ``origin`` is "as_given")."""
+    groups = [cylinder_group(el) for el in source.elements]
+    ox, oy, oz = (0.0, 0.0, 0.0) if source.origin == "as_given" else barycentric_shift_m(groups)
+    return expand(groups).translated(ox + position.dx_m, oy + position.dy_m, oz + position.dz_m)
+
+
+def solenoid_coil(coil: Solenoid) -> SolenoidCoil:
+    """One configured solenoid as magnetic.SolenoidCoil."""
+    return SolenoidCoil.of(
+        coil.length_m, coil.radius_m, coil.turns_per_m, coil.current_a, coil.center_z_m
+    )
+
+
+def coil_system(coils: Coils) -> CoilSystem:
+    """The configured coils as magnetic.CoilSystem (the frame offset stays in the config)."""
+    return CoilSystem(
+        solenoid_coil(coils.bias),
+        solenoid_coil(coils.short),
+        coils.pulse_start_after_pi_s,
+        coils.pulse_duration_s,
+        coils.pulse_enabled,
+    )
 
 
 @dataclass(frozen=True)
@@ -53,31 +117,41 @@ class GravitySource:
     map_check_rad: float | None = None  # worst map-vs-exact phase at the probe atoms
 
 
-class ApparatusModel:
-    """Phases of the gradiometer for one apparatus config."""
+@dataclass(frozen=True)
+class KFamily:
+    """What the models of one apparatus share whatever the direction of k_eff: the source-mass
+    gravity per position (built on first use; it does not depend on k) and the model of each
+    direction (ApparatusModel.for_k_sign)."""
 
-    def __init__(self, cfg: ApparatusConfig) -> None:
+    sources: dict[str, GravitySource | None] = field(default_factory=dict)
+    models: dict[int, ApparatusModel] = field(default_factory=dict)
+
+
+class ApparatusModel:
+    """Phases of the gradiometer for one apparatus config. ``family``: the models of the same
+    apparatus for the other direction of k_eff (for_k_sign passes it; new by default)."""
+
+    def __init__(self, cfg: ApparatusConfig, family: KFamily | None = None) -> None:
         self.cfg = cfg
         c = cfg.constants
         i = cfg.interferometer
         self.k_eff_rad_m = cfg.k_eff_rad_m
         self.m_over_hbar_s_m2 = c.m_atom_kg / c.hbar_J_s
-        self.timing = Timing.from_config(cfg)
+        self.timing = timing_of(cfg)
         self.v_rec_m_s = self.timing.v_rec_m_s
         self.quadrature = Quadrature.mach_zehnder(i.T_s, i.quadrature_nodes)
-        self._sources: dict[str, GravitySource | None] = {}
-        self._k_models: dict[int, ApparatusModel] = {cfg.interferometer.k_sign: self}
+        self.family = family if family is not None else KFamily()
+        if self.family.models.setdefault(i.k_sign, self) is not self:
+            raise ValueError(f"the family already has a model for k_sign = {i.k_sign}")
 
     def for_k_sign(self, k_sign: int) -> ApparatusModel:
-        """The same apparatus with k_eff along ``k_sign`` (cached). The recoil direction changes
-        the trajectories; the source-mass fields are shared, since they do not depend on k."""
-        if k_sign not in self._k_models:
+        """The same apparatus with k_eff along ``k_sign`` (built once). The recoil direction
+        changes the trajectories; the source-mass fields are shared, since they do not depend
+        on k."""
+        if k_sign not in self.family.models:
             i = self.cfg.interferometer.model_copy(update={"k_sign": k_sign})
-            other = ApparatusModel(self.cfg.model_copy(update={"interferometer": i}))
-            other._sources = self._sources
-            other._k_models = self._k_models
-            self._k_models[k_sign] = other
-        return self._k_models[k_sign]
+            ApparatusModel(self.cfg.model_copy(update={"interferometer": i}), self.family)
+        return self.family.models[k_sign]
 
     # ----------------------------------------------------------------- clouds
     def start_height_m(self, cloud: Cloud) -> float:
@@ -116,9 +190,10 @@ class ApparatusModel:
     # ----------------------------------------------------------------- gravity
     def source(self, position: Position) -> GravitySource | None:
         """The source mass at ``position`` (None when it is removed), built on first use."""
-        if position not in self._sources:
-            self._sources[position] = self._build_source(position)
-        return self._sources[position]
+        sources = self.family.sources
+        if position not in sources:
+            sources[position] = self._build_source(position)
+        return sources[position]
 
     def _trajectory_range_m(self) -> tuple[float, float]:
         zs = []
@@ -230,8 +305,8 @@ class ApparatusModel:
         return zeeman_phase_rad(
             atoms,
             self.timing,
-            coils,
-            self.cfg.constants,
+            coil_system(coils),
+            self.cfg.constants.zeeman_alpha_hz_g2,
             coils.source_frame_origin_z_m,
             self.cfg.interferometer.quadrature_nodes,
         )

@@ -34,6 +34,7 @@ from gctl.config.loader import ConfigError
 
 if TYPE_CHECKING:
     from analysis.gvalue import AnalysisSettings
+    from analysis.model.cache import ModelCache
     from gctl.backend_process import BackendProcess
     from gctl.config.schema import ApparatusConfig
     from gctl.logfile import CampaignLog
@@ -269,6 +270,7 @@ def run_campaign(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from analysis.model.cache import ModelCache
     from gctl import records
     from gctl.backend_process import BackendError
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
@@ -309,12 +311,13 @@ def run_campaign(args: argparse.Namespace) -> int:
         )
     stop = threading.Event()
     settings = _analysis_settings(args)
+    models = ModelCache()  # one model for the predictor, the live and the end-of-run analysis
     with ExitStack() as stack:
         backend = None
         if not args.connect:
             tmp_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="gctl-")))
             backend = _start_backend(stack, setup, endpoint, tmp_dir)
-        ports = analysis_ports(plan, setup.cfg, settings)
+        ports = analysis_ports(plan, setup.cfg, settings, models)
         for position in ("close", "far"):  # build the model while the backend warms up
             ports.predictor.delta_nu0_hz(position)
         if backend is not None:
@@ -363,7 +366,7 @@ def run_campaign(args: argparse.Namespace) -> int:
         with _StopOnSignals(stop) as signals:
             outcome = campaign.run(setup.out)
         bar.close()
-    status = _report(args, setup.out, outcome, settings)
+    status = _report(args, setup.out, outcome, settings, models)
     if status == 130 and signals.received is not None:
         return 128 + signals.received  # the shell's convention: 143 for SIGTERM, 129 for SIGHUP
     return status
@@ -380,7 +383,11 @@ def _analysis_settings(args: argparse.Namespace) -> AnalysisSettings:
 
 
 def _report(
-    args: argparse.Namespace, out: Path, outcome: Outcome, settings: AnalysisSettings
+    args: argparse.Namespace,
+    out: Path,
+    outcome: Outcome,
+    settings: AnalysisSettings,
+    models: ModelCache,
 ) -> int:
     """Analyse the log (analysis.campaign), print; the exit status follows the run status."""
     from analysis.campaign import AnalysisError, analyze
@@ -391,7 +398,7 @@ def _report(
     result, problem = None, ""
     if outcome.status != "fault":
         try:
-            result = analyze(log, "direct", settings)
+            result = analyze(log, "direct", settings, models)
         except AnalysisError as exc:
             problem = str(exc)
     if args.json:
