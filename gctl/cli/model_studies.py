@@ -1,5 +1,5 @@
 """`gctl model optimize | tables | paper-report | sweep`: the paper's optimizations and Monte
-Carlo studies, on a local process pool or a Dask cluster (gctl.executor).
+Carlo studies, on a local process pool or a Dask cluster (analysis.executor).
 
 Registered by gctl.cli.model (``register(msub)``); heavy imports happen inside the commands.
 """
@@ -22,7 +22,7 @@ from gctl.cli.common import (
 )
 from gctl.cli.execution import add_executor_options, executor_from_args, progress_bar
 
-PRELOAD = ("analysis.model.paper_study",)  # what the workers need, imported as they start
+PRELOAD = ("analysis.paper.study",)  # what the workers need, imported as they start
 
 
 def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -93,14 +93,14 @@ def _settings(args: argparse.Namespace) -> Any:
 
 
 def cmd_optimize(args: argparse.Namespace) -> int:
-    from analysis.model.paper_study import optimize
+    from analysis.paper.study import optimize
 
     cfg = apparatus_from_args(args)
     rows = optimize(cfg).rows(cfg)
     if args.json:
         print_json({"preset": cfg.name, **rows})
         return 0
-    from analysis.model.table_files import markdown_table
+    from analysis.paper.files import markdown_table
 
     for name, table in rows.items():
         print(f"{name}:\n{markdown_table(table)}")
@@ -113,13 +113,14 @@ def run_tables(
     z0: str,
     label: str,
     executor: Any,
+    models: Any,
     optimization: Any | None = None,
 ) -> Any:
     """Optimizers (unless given) and the Monte Carlo at the config's or the stationary z0, as
     one batch of jobs on ``executor`` (two for the stationary z0, which needs the optimizer
-    first), with progress bars on stderr."""
-    from analysis.model.apparatus import ApparatusModel
-    from analysis.model.paper_study import (
+    first), the model from ``models`` (the command's ModelCache), with progress bars on
+    stderr."""
+    from analysis.paper.study import (
         Optimization,
         PaperTables,
         SensitivitiesPlan,
@@ -134,7 +135,7 @@ def run_tables(
                 optimization = Optimization(*executor.map(jobs, bar))
             jobs = []
         cfg = with_z0(cfg, optimization.design.z0_at_config.z0_m)
-    plan = SensitivitiesPlan.create(ApparatusModel(cfg), settings)
+    plan = SensitivitiesPlan.create(models.model(cfg), settings, models)
     what = "optimizers + Monte Carlo" if jobs else "Monte Carlo"
     with progress_bar(f"{label}: {what}") as bar:
         results = executor.map([*jobs, *plan.jobs()], bar)
@@ -147,8 +148,10 @@ def cmd_tables(args: argparse.Namespace) -> int:
     settings = _settings(args)
     # The workers start before this process imports the model (run_tables): both import at once.
     with executor_from_args(args, PRELOAD) as executor:
-        result = run_tables(cfg, settings, args.z0, cfg.name, executor)
-    from analysis.model.paper_study import write_tables
+        from analysis.model.cache import ModelCache
+
+        result = run_tables(cfg, settings, args.z0, cfg.name, executor, ModelCache())
+    from analysis.paper.study import write_tables
 
     paths = write_tables(result, args.out) if args.out is not None else []
     if args.json:
@@ -166,7 +169,7 @@ def cmd_tables(args: argparse.Namespace) -> int:
         " urad"
     )
     if not paths:
-        from analysis.model.table_files import markdown_table
+        from analysis.paper.files import markdown_table
 
         for name, rows in result.tables().items():
             print(f"{name}:\n{markdown_table(rows)}")
@@ -181,14 +184,23 @@ def cmd_paper_report(args: argparse.Namespace) -> int:
     settings = _settings(args)
     results = {}
     with executor_from_args(args, PRELOAD) as ex:
+        from analysis.model.cache import ModelCache
+
+        models = ModelCache()
         for preset in ("config1", "config2"):
             cfg = load_apparatus(preset)
-            first = run_tables(cfg, settings, "config", f"{preset} (config z0)", ex)
+            first = run_tables(cfg, settings, "config", f"{preset} (config z0)", ex, models)
             results[(preset, "config")] = first
             results[(preset, "stationary")] = run_tables(
-                cfg, settings, "stationary", f"{preset} (stationary z0)", ex, first.optimization
+                cfg,
+                settings,
+                "stationary",
+                f"{preset} (stationary z0)",
+                ex,
+                models,
+                first.optimization,
             )
-    from analysis.model.paper_comparison import write_report
+    from analysis.paper.comparison import write_report
 
     for p in write_report(results, settings, args.out):
         print(p)

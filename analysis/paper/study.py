@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from analysis.model.apparatus import ApparatusModel
+from analysis.model.cache import ModelCache
 from analysis.model.coil_optimize import (
     LengthOptimum,
     PositionOptimum,
@@ -24,8 +25,11 @@ from analysis.model.coil_optimize import (
     optimize_short_position,
 )
 from analysis.model.gradiometer_optimize import GradiometerDesign, design_gradiometer
-from analysis.model.montecarlo import paper_parameters, table_for
-from analysis.model.paper_rows import (
+from analysis.model.jobs import Job, Progress, Runner, run_inline
+from analysis.model.sensitivity import SensitivityStudy, StudyPlan
+from analysis.paper.files import plot_sensitivities, write_table
+from analysis.paper.parameters import paper_parameters, table_for
+from analysis.paper.rows import (
     Row,
     phi_b_rows,
     phi_r_rows,
@@ -35,11 +39,8 @@ from analysis.model.paper_rows import (
     table1_rows,
     table4_rows,
 )
-from analysis.model.sensitivity import SensitivityStudy, StudyPlan
-from analysis.model.table_files import plot_sensitivities, write_table
 from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
-from gctl.executor import Executor, InlineExecutor, Job, Progress
 
 
 def with_z0(cfg: ApparatusConfig, z0_m: float) -> ApparatusConfig:
@@ -114,11 +115,17 @@ class SensitivitiesPlan:
 
     @classmethod
     def create(
-        cls, model: ApparatusModel, settings: MonteCarloSettings | None = None
+        cls,
+        model: ApparatusModel,
+        settings: MonteCarloSettings | None = None,
+        models: ModelCache | None = None,
     ) -> SensitivitiesPlan:
+        """Both studies' jobs, their models and cloud phases in ``models`` (default: a cache
+        of the plan's own, shared by the two)."""
+        models = models if models is not None else ModelCache()
         grid = table_for(model)
-        phi_r = StudyPlan.create(model, paper_parameters(grid), settings)
-        phi_b = StudyPlan.create(model, paper_parameters(3), settings, magnetic=True)
+        phi_r = StudyPlan.create(model, paper_parameters(grid), settings, models=models)
+        phi_b = StudyPlan.create(model, paper_parameters(3), settings, True, models)
         return cls(model.cfg, 5 if grid == 2 else 6, phi_r, phi_b)
 
     def jobs(self) -> list[Job[Any]]:
@@ -134,12 +141,14 @@ def sensitivities(
     model: ApparatusModel,
     settings: MonteCarloSettings | None = None,
     progress: Progress | None = None,
-    executor: Executor | None = None,
+    executor: Runner | None = None,
+    models: ModelCache | None = None,
 ) -> Sensitivities:
     """Phi_r over the config's table of parameters, Phi_B over Table 3's, on ``executor``
-    (default: this process)."""
-    plan = SensitivitiesPlan.create(model, settings)
-    return plan.assemble((executor or InlineExecutor()).map(plan.jobs(), progress))
+    (default: this process), models and cloud phases in ``models`` (default: the plan's)."""
+    plan = SensitivitiesPlan.create(model, settings, models)
+    run = executor.map if executor is not None else run_inline
+    return plan.assemble(run(plan.jobs(), progress))
 
 
 @dataclass(frozen=True)

@@ -32,22 +32,25 @@ import signal
 import threading
 import time
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
 from multiprocessing import get_all_start_methods, get_context, parent_process
 from types import TracebackType
 from typing import Any, Literal, TypeVar
 
+from analysis.model.jobs import Job, Progress
+
 R = TypeVar("R")
-Job = Callable[[], R]
-Progress = Callable[[int, int], object]  # (jobs done, jobs in all)
 ExecutorKind = Literal["local", "dask-local"]
 
 
 def cpu_count() -> int:
-    """CPUs this process may run on."""
-    return len(os.sched_getaffinity(0))
+    """CPUs this process may run on: its affinity set where the OS has one (Linux), else
+    every CPU of the machine (``os.sched_getaffinity`` is missing on Windows and macOS)."""
+    if hasattr(os, "sched_getaffinity"):
+        return len(os.sched_getaffinity(0))
+    return os.cpu_count() or 1
 
 
 def run_batch(jobs: Sequence[Job[R]]) -> list[R]:
