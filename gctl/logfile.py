@@ -73,6 +73,7 @@ class CampaignLog:
     events: list[records.Event] = field(default_factory=list)
     errors: list[records.CommandError] = field(default_factory=list)
     transitions: list[records.Transition] = field(default_factory=list)
+    rejected: list[records.RejectedShot] = field(default_factory=list)
     readings: dict[str, Columns] = field(default_factory=dict)
     truncated: bool = False
     truncation_message: str = ""
@@ -96,6 +97,11 @@ class CampaignLog:
             )
         for device, columns in self.readings.items():
             lines.append(f"readings: {device} {columns['t_unix_s'].shape[0]}")
+        if self.rejected:
+            lines.append(
+                f"REJECTED: {len(self.rejected)} shots did not report their commanded settings "
+                f"(kept out of the analysis; first: {self.rejected[0].reason})"
+            )
         lines.extend(f"event {e.kind}: {e.message}" for e in self.events)
         return lines
 
@@ -179,6 +185,7 @@ _MODELS: dict[str, type[records.Message]] = {
     records.EVENTS: records.Event,
     records.ERRORS: records.CommandError,
     records.RUN_STATE: records.Transition,
+    records.REJECTED: records.RejectedShot,
 }
 
 
@@ -329,6 +336,7 @@ def read_log(path: Path | str) -> CampaignLog:
         events=lists[records.EVENTS],
         errors=lists[records.ERRORS],
         transitions=lists[records.RUN_STATE],
+        rejected=lists[records.REJECTED],
         readings={d: r.columns(d, shots["shot_id"]) for d, r in readings.items()},
         truncated=truncated,
         truncation_message=message,

@@ -2,6 +2,7 @@
 events and refused commands. Topic names are fixed here; gctl.logfile reads them back.
 
 Topics: /run/start, /run/state (run state transitions), /run/stop, /shots (ShotResult),
+/rejected (shots that did not report their commanded settings),
 /blocks, /scan, /events, /errors, and per registered device (gctl.protocol.devices)
 /<device>/cmd (the command sent), /<device>/ack (the settings applied, from the reply),
 /<device>/state (the device's own state publication), /<device>/reading (a read-only sensor's
@@ -21,7 +22,7 @@ from typing import Any, Literal, get_args
 from pydantic import Field
 
 from gctl.protocol.devices import BUILTIN, REGISTRY, DeviceSpec, Kind, ReadEvery
-from gctl.protocol.messages import ErrorReply, Finite, KSign, M, Message
+from gctl.protocol.messages import ErrorReply, Finite, KSign, M, Message, ShotResult
 
 RUN_START = "/run/start"
 RUN_STOP = "/run/stop"
@@ -31,6 +32,7 @@ SCAN = "/scan"
 EVENTS = "/events"
 ERRORS = "/errors"
 RUN_STATE = "/run/state"
+REJECTED = "/rejected"
 
 
 DeviceTopic = Literal["cmd", "ack", "state", "reading"]
@@ -239,10 +241,16 @@ def run_start_from_json(data: bytes | str) -> RunStart:
     return decode(RunStart, data)
 
 
+class RejectedShot(Message):
+    """A shot the rig answered but that did not report the settings it was commanded with
+    (tampering, a device that reset): kept out of /shots and out of the analysis."""
+
+    shot: ShotResult
+    reason: str = Field(description="every mismatched setting, named")
+
+
 def topic_model(topic: str) -> type[Message] | None:
     """The message model of a log topic (None: not a gctl topic, or a device not registered)."""
-    from gctl.protocol.messages import ShotResult
-
     fixed: dict[str, type[Message]] = {
         RUN_START: RunStart,
         RUN_STOP: RunStop,
@@ -252,6 +260,7 @@ def topic_model(topic: str) -> type[Message] | None:
         SCAN: ScanFit,
         EVENTS: Event,
         ERRORS: CommandError,
+        REJECTED: RejectedShot,
     }
     parts = topic.split("/")
     if len(parts) == 3 and parts[2] in get_args(DeviceTopic):

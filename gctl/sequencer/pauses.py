@@ -21,6 +21,8 @@ from gctl.records import EventKind
 from gctl.sequencer.ports import Rig
 from gctl.sequencer.states import RunStateMachine
 
+MAX_SETTINGS_LOST = 3  # rejected-shot pauses a run survives before it faults
+
 
 class FaultError(RigError, RuntimeError):
     """The run cannot continue (device refused, device gone for too long, fit failed)."""
@@ -54,6 +56,8 @@ class PauseControl:
         self._pause_request = threading.Event()
         self._resume_request = threading.Event()
         self.lost: list[str] = []  # liveliness tokens gone since the last rig pause
+        self.max_settings_lost = MAX_SETTINGS_LOST
+        self.settings_lost_count = 0
 
     def request_pause(self) -> None:
         """Pause at the next shot boundary (the shots in flight are collected)."""
@@ -103,6 +107,22 @@ class PauseControl:
             raise StoppedError
         self.lost.clear()
         self._forget_settings()  # a restarted driver may hold other settings
+
+    def settings_lost(self, reason: str) -> None:
+        """Shots reported other settings than commanded (another client changed a device, or a
+        device reset): pause and forget the settings, so every one is commanded again before
+        the next shot; FaultError once this happened more than ``max_settings_lost`` times."""
+        self.settings_lost_count += 1
+        if self.settings_lost_count > self.max_settings_lost:
+            raise FaultError(
+                f"{reason}; shots rejected {self.settings_lost_count} times: the rig does not "
+                "keep the commanded settings"
+            )
+        if self.machine.state == "running":
+            self._event("pause", f"shots rejected: {reason}; commanding every setting again")
+            self.machine.to("paused", "shots not taken as commanded")
+            self._notify("paused: shots not taken as commanded")
+        self._forget_settings()
 
     def operator_pause(self) -> None:
         """Pause until ``request_resume`` (StoppedError on a stop)."""

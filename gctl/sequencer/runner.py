@@ -231,8 +231,10 @@ class Sequencer:
             self.pauses.resumed()
             self._write(records.BLOCKS, self._block_record(index, spec, ack, len(left)))
             self.commands.read_sensors("block")
-            left, lost = self._shots(left, shots)
-            if lost:
+            left, lost, rejected = self._shots(left, shots)
+            if rejected:
+                self.pauses.settings_lost(rejected)
+            elif lost:
                 self.pauses.wait_for_rig(lost)
             elif left and self.pauses.pause_requested:
                 self.pauses.operator_pause()
@@ -259,26 +261,36 @@ class Sequencer:
             n_shots=n_shots,
         )
 
-    def _shots(self, left: list[int | None], out: list[ShotResult]) -> tuple[list[int | None], str]:
-        """Send the triggers of ``left`` (pipelined) until done, a pause or stop request, or a
-        lost node; collect every reply. Returns (triggers still to send, why shots were lost)."""
+    def _shots(
+        self, left: list[int | None], out: list[ShotResult]
+    ) -> tuple[list[int | None], str, str]:
+        """Send the triggers of ``left`` (pipelined) until done, a pause or stop request, a
+        lost node or a rejected shot; collect every reply. Returns (triggers still to send,
+        why shots were lost, why shots were rejected)."""
         pending: deque[tuple[int | None, ShotTrigger, Reply[ShotResult]]] = deque()
         missed: list[int | None] = []
-        lost = ""
+        lost = rejected = ""
 
         def collect() -> None:
-            nonlocal lost
+            nonlocal lost, rejected
             k, trigger, reply = pending.popleft()
             try:
-                out.append(self._collect(reply, trigger))
+                shot = reply.result()
             except NoReplyError as exc:
                 missed.append(k)
                 lost = lost or str(exc)
                 self.commands.log_error("shot", trigger, None, str(exc))
+                return
+            reason = self._verify(shot, trigger)
+            if reason:
+                missed.append(k)
+                rejected = rejected or reason
+            else:
+                out.append(shot)
 
         sent = 0
         for k in left:
-            if self.pauses.interrupted() or lost:
+            if self.pauses.interrupted() or lost or rejected:
                 break
             trigger = ShotTrigger(shot_id=self._next_shot, k_sign=k)  # type: ignore[arg-type]
             pending.append((k, trigger, self.rig.request(SHOT, trigger)))
@@ -290,18 +302,24 @@ class Sequencer:
             collect()
         if self.pauses.lost and not lost:
             lost = f"node lost: {', '.join(self.pauses.lost)}"
-        return missed + left[sent:], lost
+        return missed + left[sent:], lost, rejected
 
-    def _collect(self, pending: Reply[ShotResult], trigger: ShotTrigger) -> ShotResult:
-        shot = pending.result()
+    def _verify(self, shot: ShotResult, trigger: ShotTrigger) -> str:
+        """Log a shot that reports its commanded settings on /shots (and read the per-shot
+        sensors); one that does not on /rejected, kept out of the analysis. Returns why it
+        was rejected ('' if it was not)."""
+        mismatches = self.commands.echo_mismatches(shot, trigger)
+        if shot.shot_id != trigger.shot_id:
+            mismatches.insert(0, f"shot_id {shot.shot_id} but trigger {trigger.shot_id}")
+        if mismatches:
+            reason = f"shot {trigger.shot_id} not taken as commanded: {'; '.join(mismatches)}"
+            self._write(records.REJECTED, records.RejectedShot(shot=shot, reason=reason))
+            return reason
         self._write(records.SHOTS, shot, int(shot.timestamp_s * 1e9))
         self._n_shots += 1
         self.progress(1, None)
         self.commands.read_sensors("shot")
-        mismatches = self.commands.echo_mismatches(shot, trigger)
-        if mismatches:
-            raise FaultError(f"shot {shot.shot_id} not taken as commanded: {'; '.join(mismatches)}")
-        return shot
+        return ""
 
     # ---------------------------------------------------------------- records
     def _write(self, topic: str, message: Message, publish_time_ns: int | None = None) -> None:

@@ -1,5 +1,6 @@
-"""A shot that reports another setting than the one acknowledged faults the run, and the fault
-names the setting (the registry-driven echo check of every shot)."""
+"""A shot that reports another setting than the one acknowledged is rejected (kept out of
+/shots, logged on /rejected with the setting named); the run pauses, commands every setting
+again, and faults when it keeps happening (the registry-driven echo check of every shot)."""
 
 from __future__ import annotations
 
@@ -11,10 +12,12 @@ import pytest
 
 from gctl.config import load_apparatus
 from gctl.drivers.kit import DriverNode, ShotDriver
+from gctl.logfile import read_log
 from gctl.protocol.messages import ShotResult, ShotTrigger
 from gctl.protocol.transport import free_tcp_endpoint, open_session
 from gctl.records import BackendInfo
 from gctl.sequencer.campaign import Campaign
+from gctl.sequencer.pauses import MAX_SETTINGS_LOST
 from gctl.sequencer.plan import load_plan
 from gctl.wiring import analysis_ports, zenoh_rig
 from sim_backend.config import SimulatorConfig
@@ -63,7 +66,9 @@ def lying_rig() -> Iterator[str]:
         thread.join(10)
 
 
-def test_a_shot_with_other_settings_faults_the_run(lying_rig: str, tmp_path: Path) -> None:
+def test_shots_with_other_settings_are_rejected_and_fault_the_run(
+    lying_rig: str, tmp_path: Path
+) -> None:
     cfg = load_apparatus(None, None, [])
     plan, _ = load_plan(
         None, ["scan.enabled=false", "measurement.total_shots=40", "model_atoms=200"]
@@ -75,9 +80,18 @@ def test_a_shot_with_other_settings_faults_the_run(lying_rig: str, tmp_path: Pat
         c.prepare(timeout_s=10)
         outcome = c.run(tmp_path / "lying.mcap")
     short_a = cfg.coils.short.current_a
+    named = f"short_current_a {short_a + 1e-3!r} but coils.short_current_a {short_a!r}"
     assert outcome.status == "fault"
+    assert f"not taken as commanded: {named}" in outcome.message
     assert outcome.message.endswith(
-        f"not taken as commanded: short_current_a {short_a + 1e-3!r} "
-        f"but coils.short_current_a {short_a!r}"
+        f"rejected {MAX_SETTINGS_LOST + 1} times: the rig does not keep the commanded settings"
     )
-    assert outcome.n_shots == 1
+    assert outcome.n_shots == 0
+    log = read_log(tmp_path / "lying.mcap")
+    assert log.n_shots == 0  # nothing of it reaches the analysis
+    assert len(log.rejected) >= MAX_SETTINGS_LOST + 1
+    assert all(named in r.reason for r in log.rejected)
+    pauses = [e for e in log.events if e.kind == "pause"]
+    assert len(pauses) == MAX_SETTINGS_LOST  # then the fault
+    assert all("commanding every setting again" in e.message for e in pauses)
+    assert len(log.segments) == MAX_SETTINGS_LOST + 1  # one Block record per attempt

@@ -78,7 +78,7 @@ def test_a_failed_scan_fit_faults_before_the_measurement(tmp_path: Path) -> None
     assert log.n_shots == 3 * 10  # the close scan only
 
 
-def test_a_shot_that_does_not_echo_its_settings_faults(tmp_path: Path) -> None:
+def test_shots_that_keep_reporting_other_settings_fault(tmp_path: Path) -> None:
     def far_always(shot: ShotResult) -> ShotResult:
         return shot.model_copy(update={"mass_position": "far"})
 
@@ -87,6 +87,31 @@ def test_a_shot_that_does_not_echo_its_settings_faults(tmp_path: Path) -> None:
     outcome = c.run(tmp_path / "run.mcap")
     assert outcome.status == "fault"
     assert "mass_position 'far' but source_mass.position 'close'" in outcome.message
+    assert "the rig does not keep the commanded settings" in outcome.message
+
+
+def test_a_tampered_stretch_is_rejected_and_the_run_completes_verified(tmp_path: Path) -> None:
+    """Someone switches the pulse off for 5 shots: they are rejected, the run pauses, every
+    setting is commanded again, and the block is completed with verified shots only."""
+    rig = StandInRig()
+    tampered = set(range(85, 90))  # inside the second measurement block (triggers 81-100)
+
+    def pulse_off(shot: ShotResult) -> ShotResult:
+        if len(rig.triggers) in tampered:
+            return shot.model_copy(update={"pulse_enabled": False})
+        return shot
+
+    rig.tamper = pulse_off
+    c = campaign(rig, RecordingLive(FITTED))
+    c.prepare()
+    outcome = c.run(tmp_path / "run.mcap")
+    assert outcome.status == "completed", outcome.message
+    log = read_log(tmp_path / "run.mcap")
+    assert log.n_shots == 220 and bool(log.shots["pulse_enabled"].all())
+    assert len(log.rejected) == len(tampered)  # all in flight together, then one pause
+    assert all("pulse_enabled False but coils.pulse_enabled True" in r.reason for r in log.rejected)
+    assert [e.kind for e in log.events].count("pause") == 1
+    assert [n for _, _, n in c.sequencer.live.blocks] == [20] * 8  # type: ignore[attr-defined]
 
 
 def test_an_existing_log_is_never_overwritten(tmp_path: Path) -> None:
