@@ -274,7 +274,8 @@ def run_campaign(args: argparse.Namespace) -> int:
     from gctl import records
     from gctl.backend_process import BackendError
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
-    from gctl.sequencer.campaign import Campaign, new_run_id
+    from gctl.sequencer import schedule
+    from gctl.sequencer.campaign import Campaign, check_room, new_run_id
     from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S
     from gctl.truth import digest, new_truth, seal
     from gctl.wiring import analysis_ports, zenoh_rig
@@ -287,6 +288,8 @@ def run_campaign(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     setup = _resume_setup(args) if args.resume else _new_setup(args)
     _refuse_existing(setup.out)
+    blocks = schedule.scan_blocks(setup.plan) + schedule.measurement_blocks(setup.plan)
+    check_room(setup.out, schedule.cost(setup.plan, blocks).log_bytes)
     plan = setup.plan
     run_id = None
     if setup.resumed is not None and setup.resumed.run_start is not None:
@@ -393,6 +396,7 @@ def _report(
     from analysis.campaign import AnalysisError, analyze
     from gctl.cli.analyze import result_json
     from gctl.logfile import read_log
+    from gctl.sequencer.runner import LOG_FULL
 
     log = read_log(out)
     result, problem = None, ""
@@ -420,5 +424,8 @@ def _report(
         print(f"log: {out} ({log.n_shots} shots, {outcome.status})")
     if outcome.status == "fault":
         print(f"gctl: fault: {outcome.message}", file=sys.stderr)
+        return 1
+    if outcome.message.startswith(LOG_FULL):
+        print(f"gctl: {outcome.message}; the log is finalized", file=sys.stderr)
         return 1
     return 130 if outcome.status == "interrupted" else 0

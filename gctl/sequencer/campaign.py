@@ -30,7 +30,7 @@ from gctl.config.schema import ApparatusConfig
 from gctl.errors import UserError
 from gctl.logfile import CampaignLog
 from gctl.logrepair import copy_log
-from gctl.recorder import LogExistsError, Recorder
+from gctl.recorder import LogExistsError, LogFullError, Recorder, log_room_bytes
 from gctl.sequencer.plan import CampaignPlan
 from gctl.sequencer.ports import Ports, Rig
 from gctl.sequencer.runner import Outcome, Sequencer
@@ -107,6 +107,10 @@ class Campaign:
         every problem; nothing is commanded)."""
         return self.sequencer.prepare(timeout_s)
 
+    def cost(self) -> PlanCost:
+        """The plan's shots, blocks, mass moves, instrument time and log size."""
+        return self.sequencer.cost()
+
     def run_start(self) -> records.RunStart:
         return records.RunStart(
             run_id=self.run_id,
@@ -128,6 +132,7 @@ class Campaign:
         for p in (path, truth_path(path)) if self.truth is not None else (path,):
             if p.exists():
                 raise LogExistsError(f"{p} exists; a log is never overwritten")
+        check_room(path, self.cost().log_bytes)
         with Recorder(path) as rec:
             if self.truth is not None:
                 write_truth(path, self.truth)
@@ -139,11 +144,12 @@ class Campaign:
             try:
                 outcome = self.sequencer.run(rec)
             except BaseException as exc:  # a second Ctrl-C, or a bug: still close the run
-                status: records.RunStatus = (
-                    "interrupted" if isinstance(exc, KeyboardInterrupt) else "fault"
-                )
-                message = f"aborted: {type(exc).__name__}: {exc}"
-                rec.write(records.RUN_STOP, run_stop(Outcome(status, message, self.n_shots)))
+                if rec.broken is None:  # else nothing more can be written
+                    status: records.RunStatus = (
+                        "interrupted" if isinstance(exc, KeyboardInterrupt) else "fault"
+                    )
+                    message = f"aborted: {type(exc).__name__}: {exc}"
+                    rec.write(records.RUN_STOP, run_stop(Outcome(status, message, self.n_shots)))
                 raise
             rec.write(records.RUN_STOP, run_stop(outcome))
         return outcome
@@ -159,6 +165,18 @@ class Campaign:
             message=f"resumed from {log.path}: {copied} records copied, {log.n_shots} shots "
             f"({how}); backend {b.kind} at {b.endpoint}{seed}",
             t_unix_s=time.time(),
+        )
+
+
+def check_room(path: Path, log_bytes: int) -> None:
+    """Refuse (LogFullError, before anything is commanded) a log whose filesystem or file-size
+    limit has not the room for the plan's estimated log plus the recorder's reserve."""
+    need = log_bytes + Recorder.default_reserve_bytes()
+    room = log_room_bytes(path)
+    if room < need:
+        raise LogFullError(
+            f"{path}: {room / 1e6:.1f} MB left, the plan's log needs about {need / 1e6:.1f} MB "
+            "(free some space, choose another --out or a shorter plan)"
         )
 
 

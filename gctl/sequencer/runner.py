@@ -41,6 +41,8 @@ from gctl.sequencer.ports import Ports, Reply, Rig, RunningG
 from gctl.sequencer.states import RunState, RunStateMachine
 from gctl.sequencer.work import BlockData, LoggedWork, todo
 
+LOG_FULL = "log full"  # the start of the message of a run the log's disk ended
+
 
 class PlanError(UserError, ValueError):
     """The plan breaks the rig's limits; nothing was commanded."""
@@ -136,6 +138,10 @@ class Sequencer:
             self.machine.to("failed", str(exc))
             raise
         self.live.warm()
+        return self.cost()
+
+    def cost(self) -> schedule.PlanCost:
+        """The plan's shots, blocks, mass moves, instrument time and log size."""
         return schedule.cost(self.plan, self.blocks)
 
     # ---------------------------------------------------------------- the run
@@ -160,7 +166,9 @@ class Sequencer:
             node_sub.undeclare()
             state_sub.undeclare()
         if outcome.status == "completed" and self._stop.is_set():
-            outcome.status, outcome.message = "interrupted", "stopped by the operator"
+            full = recorder.full
+            why = f"{LOG_FULL}: {full}" if full is not None else "stopped by the operator"
+            outcome.status, outcome.message = "interrupted", why
             self.pauses.stopping()
             self._event("interrupt", outcome.message)
             self.machine.to("aborted", outcome.message)
@@ -319,6 +327,8 @@ class Sequencer:
         self._n_shots += 1
         self.progress(1, None)
         self.commands.read_sensors("shot")
+        if self._rec is not None and self._rec.full is not None:
+            self._stop.set()  # end now, with room left to finish the log
         return ""
 
     # ---------------------------------------------------------------- records
