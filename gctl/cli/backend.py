@@ -6,6 +6,7 @@ The simulator is imported only when this command runs: nothing else in gctl load
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import TYPE_CHECKING
 
 from gctl.cli.common import (
@@ -95,7 +96,13 @@ def add_sim_options(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--sim-set", action="append", default=[], metavar="KEY=VALUE", help="simulator override"
     )
-    parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        metavar="S",
+        help="noise seed (default: drawn fresh at every start and printed, so a restarted "
+        "simulator never replays the noise of an earlier start)",
+    )
 
 
 def node_endpoints(args: argparse.Namespace) -> tuple[str, list[str], list[str]]:
@@ -133,7 +140,18 @@ def sim_node_from_args(args: argparse.Namespace, rig: str, devices: list[str]) -
     except ConfigError as exc:
         raise UserError(str(exc)) from None
     args.overrides = [*args.overrides, *args.truth_set]
-    return sim_node(apparatus_from_args(args), sim, args.seed, rig, devices)
+    seed = args.seed
+    if seed is None:
+        seed = fresh_seed()
+        print(f"gctl backend: noise seed {seed} (drawn; --seed {seed} repeats it)", file=sys.stderr)
+    return sim_node(apparatus_from_args(args), sim, seed, rig, devices)
+
+
+def fresh_seed() -> int:
+    """A noise seed from the operating system's entropy (63 bits: fits every log and option)."""
+    import secrets
+
+    return secrets.randbits(63)
 
 
 def run_serve(args: argparse.Namespace) -> int:
