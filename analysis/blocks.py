@@ -193,8 +193,9 @@ def unit_differences(
             return float(
                 np.mean(
                     [
-                        b.fit.phi_rad - compensation_rad[b.detuning_hz]  # type: ignore[union-attr]
+                        b.fit.phi_rad - compensation_rad[b.detuning_hz]
                         for b in bs
+                        if b.fit is not None  # every block of a kept unit is fitted
                     ]
                 )
             )

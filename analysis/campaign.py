@@ -190,7 +190,8 @@ def analyze(
         scan = reduce_scan(blocks, position, k, phi_b, predictor.delta_nu0_hz(position, k))
         if scan is not None:
             scans.append(scan)
-    pattern = str(log.run_start.plan.get("measurement", {}).get("pattern", "FCCF"))  # type: ignore[union-attr]
+    plan = log.run_start.plan if log.run_start is not None else {}
+    pattern = str(plan.get("measurement", {}).get("pattern", "FCCF"))
     meas = reduce_measurement(blocks, pattern, model)
     allan = {d.k_sign: _allan(d) for d in meas.differences}
     return CampaignResult(

@@ -29,7 +29,10 @@ def _log_weights(terms: list[tuple[Array, float, float]], phi_c: Array, var: flo
     """sum over (d, b, phase) of -((d_i - b cos(phi_m + phase))^2 - d_i^2) / (2 sigma^2), shape
     (N, M), as one matrix product."""
     rows = [b * np.cos(phi_c + phase) / var for _, b, phase in terms]
-    rows.append(-0.5 * sum(b * b * np.cos(phi_c + phase) ** 2 for _, b, phase in terms) / var)
+    square = np.zeros_like(phi_c)
+    for _, b, phase in terms:
+        square = square + b * b * np.cos(phi_c + phase) ** 2
+    rows.append(-0.5 * square / var)
     design = np.column_stack([d for d, _, _ in terms] + [np.ones_like(terms[0][0])])
     return design @ np.vstack(rows)
 

@@ -36,6 +36,8 @@ from collections.abc import Iterator, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from functools import partial
 from multiprocessing import get_all_start_methods, get_context, parent_process
+from multiprocessing.context import BaseContext
+from multiprocessing.process import BaseProcess
 from types import TracebackType
 from typing import Any, Literal, TypeVar
 
@@ -147,8 +149,14 @@ def _worker_init(preload: Sequence[str], environ: dict[str, str]) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     parent = parent_process()
     if parent is not None:
-        threading.Thread(target=lambda: (parent.join(), os._exit(1)), daemon=True).start()
+        threading.Thread(target=_exit_with, args=(parent,), daemon=True).start()
     import_modules(preload)
+
+
+def _exit_with(parent: BaseProcess) -> None:
+    """A worker's watch of its parent: exit when the parent does."""
+    parent.join()
+    os._exit(1)
 
 
 def _pid_after(sleep_s: float) -> int:
@@ -166,9 +174,11 @@ class PoolExecutor(Executor):
         if workers < 1:
             raise ValueError(f"workers must be >= 1 (got {workers})")
         self.workers = workers
+        ctx: BaseContext
         if "forkserver" in get_all_start_methods():
-            ctx = get_context("forkserver")
-            ctx.set_forkserver_preload(list(preload))
+            server = get_context("forkserver")
+            server.set_forkserver_preload(list(preload))
+            ctx = server
         else:  # Windows: each worker a fresh interpreter that imports preload itself
             ctx = get_context("spawn")
         self._pool = ProcessPoolExecutor(

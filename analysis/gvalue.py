@@ -204,7 +204,9 @@ def extract_g(
         # G = -G0 D / S0 and D moves with M: d(G/G)/dp = -(dM/dp) / S0
         if model.settings.systematics:
             slopes[k] = {n: -v / s0 for n, v in model.parameter_slopes(k, nu_c, nu_f).items()}
-        s0s.append(s0), ds.append(d), dstd.append(sd)
+        s0s.append(s0)
+        ds.append(d)
+        dstd.append(sd)
     wsum = sum(weights.values())
     g = sum(per_k[k] * weights[k] for k in per_k) / wsum
     stat_rel = (1.0 / math.sqrt(wsum)) / abs(g)

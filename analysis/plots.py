@@ -43,6 +43,7 @@ def plot_ellipses(result: CampaignResult, path: Path, n_blocks: int = 4) -> Path
         sel = (s["block"] == b.index) & (s["k_sign"] == b.k_sign)
         ax.plot(s["p_lower"][sel], s["p_upper"][sel], ".", ms=3, color=COLORS[b.position])
         f = b.fit
+        assert f is not None  # chosen among the fitted blocks
         ax.plot(
             f.center_x + f.amplitude_x * np.cos(t),
             f.center_y + f.amplitude_y * np.cos(t + f.phi_rad),
@@ -63,14 +64,15 @@ def plot_phases(result: CampaignResult, path: Path) -> Path:
     for pos in ("close", "far"):
         for kind, marker in (("measure", "o"), ("scan", "s")):
             bs = [b for b in result.blocks if b.position == pos and b.kind == kind and b.ok]
+            fits = [b.fit for b in bs if b.fit is not None]  # every usable block has one
             if not bs:
                 continue
             ax.errorbar(
                 [b.t_mid_s - t0 for b in bs],
-                [b.fit.phi_rad for b in bs],  # type: ignore[union-attr]
-                yerr=[b.fit.phi_std_rad for b in bs],
+                [fit.phi_rad for fit in fits],
+                yerr=[fit.phi_std_rad for fit in fits],
                 fmt=marker,
-                ms=3,  # type: ignore[union-attr]
+                ms=3,
                 color=COLORS[pos],
                 mfc="none" if kind == "scan" else COLORS[pos],
                 label=f"{pos} {kind}",

@@ -44,6 +44,7 @@ from gctl.protocol.messages import (
     ShotResult,
     ShotTrigger,
     SourceMassSettings,
+    as_k_sign,
 )
 
 Level = Literal["must", "should"]
@@ -85,7 +86,9 @@ class _Base:
         return self.rig.read(spec).model_dump_json(exclude={"schema_version"})
 
     def _shot(self, k_sign: int | None = None) -> ShotResult:
-        trigger = ShotTrigger(shot_id=self.next_id, k_sign=k_sign)  # type: ignore[arg-type]
+        trigger = ShotTrigger(
+            shot_id=self.next_id, k_sign=None if k_sign is None else as_k_sign(k_sign)
+        )
         self.next_id += 1
         result = self.rig.command(SHOT, trigger)
         assert result.shot_id == trigger.shot_id, f"shot_id {result.shot_id} for {trigger.shot_id}"
@@ -170,6 +173,7 @@ class _Checker(_Base):
 
     def invalid(self) -> str:
         try:
+            # deliberately the wrong settings type, as a broken sequencer would send it
             self.rig.command(RAMAN, SourceMassSettings(position="close"))  # type: ignore[misc]
         except RequestError as exc:
             assert exc.error.code == "invalid", f"code {exc.error.code!r}, expected 'invalid'"

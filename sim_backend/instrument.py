@@ -94,7 +94,7 @@ class SimShot(ShotDriver):
             if len(self._states) > 64:
                 self._states.clear()
             coil_model = with_coil_settings(self.truth.coils, coils)
-            state = State(k_sign, position, detuning_hz, coil_model)  # type: ignore[arg-type]
+            state = State(k_sign, position, detuning_hz, coil_model)  # type: ignore[arg-type]  # position: checked by the limits
             self._states[key] = state
         return state
 
@@ -124,7 +124,7 @@ class SimShot(ShotDriver):
             n_atoms_lower=out.n_atoms_lower,
             mass_position=mass.position,
             detuning_hz=raman.detuning_hz,
-            k_sign=k_sign,  # type: ignore[arg-type]
+            k_sign=k_sign,
             T_s=raman.T_s,
             bias_current_a=coils.bias_current_a,
             short_current_a=coils.short_current_a,

@@ -95,10 +95,10 @@ class Physics:
         kind, k_sign, arg = component
         m = self.model(k_sign)
         if kind == "gravity":
-            return m.gravity_phase_rad(atoms, arg)  # type: ignore[arg-type]
+            return m.gravity_phase_rad(atoms, arg)  # type: ignore[arg-type]  # a Position here
         if kind == "compensation":
-            return m.compensation_phase_rad(atoms, arg)  # type: ignore[arg-type]
-        return m.magnetic_phase_rad(atoms, arg)  # type: ignore[arg-type]
+            return m.compensation_phase_rad(atoms, arg)  # type: ignore[arg-type]  # a detuning here
+        return m.magnetic_phase_rad(atoms, arg)  # type: ignore[arg-type]  # Coils here
 
 
 def _group_means(phi: Array, n_groups: int) -> Array:

@@ -81,11 +81,13 @@ def dF_dc_axis(c: Array, k: int) -> Array:
     return np.zeros_like(c)
 
 
-def _bracket(fn, c1: Array, c2: Array) -> Array:  # type: ignore[no-untyped-def]
+def _bracket(fn, c1: Array, c2: Array) -> Array:  # type: ignore[no-untyped-def]  # fn: a lambda with a bound k, which mypy cannot infer
     return fn(c2) - fn(c1)
 
 
-def _azimuth_layout(r: Array, R: Array, n: int) -> tuple[Array, Array, Array, Array, Array, Array]:
+def _azimuth_layout(
+    r: Array, R: Array, n: int
+) -> tuple[Array, Array, Array, Array, Array, NDArray[np.bool_]]:
     """Quadrature layout in alpha for each (point, cylinder): returns s_lo, s_hi, weight,
     ds_lo/dr, ds_hi/dr with a trailing axis of length n, and a mask 'inside' (r < R)."""
     r = r[..., None]

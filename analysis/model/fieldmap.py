@@ -98,7 +98,7 @@ class FieldMap:
     def order(self) -> int:
         return len(self.coefficients) - 1
 
-    def _locate(self, z: Array) -> tuple[Array, Array]:
+    def _locate(self, z: Array) -> tuple[NDArray[np.intp], Array]:
         n_seg = self.coefficients[0].shape[0]
         t = (z - self.z_min_m) / self.segment_m
         if z.size and (t.min() < -1e-9 or t.max() > n_seg + 1e-9):

@@ -137,7 +137,8 @@ def _load(path: Path, G_m3_kg_s2: float) -> FieldMap | None:
 
 def _save_map(out: IO[bytes], fmap: FieldMap) -> None:
     head = np.array([fmap.z_min_m, fmap.segment_m, len(fmap.coefficients), fmap.G_m3_kg_s2])
-    np.savez(out, head=head, **{f"c{k}": c for k, c in enumerate(fmap.coefficients)})
+    arrays: dict[str, Any] = {f"c{k}": c for k, c in enumerate(fmap.coefficients)}
+    np.savez(out, head=head, **arrays)
 
 
 def _store(path: Path, write: Callable[[IO[bytes]], None]) -> None:

@@ -95,12 +95,12 @@ def expand(groups: Sequence[CylinderGroup], nominal_density: bool = False) -> Cy
     """
     parts: list[Cylinders] = []
     for el in groups:
-        iz, iphi = np.meshgrid(np.arange(el.n_z), np.arange(el.n_phi), indexing="ij")
-        iz, iphi = iz.ravel(), iphi.ravel()  # copy k = iz * n_phi + iphi
+        grid_z, grid_phi = np.meshgrid(np.arange(el.n_z), np.arange(el.n_phi), indexing="ij")
+        iz, iphi = grid_z.ravel(), grid_phi.ravel()  # copy k = iz * n_phi + iphi
         phi = np.deg2rad(el.phi0_deg) + 2.0 * np.pi * iphi / el.n_phi
         x = el.x_m + el.ring_radius_m * np.cos(phi)
         y = el.y_m + el.ring_radius_m * np.sin(phi)
-        z = el.z_m + el.pitch_z_m * iz
+        z = np.asarray(el.z_m + el.pitch_z_m * iz, dtype=np.float64)
         rho = np.full(iz.shape, el.density_kg_m3)
         if el.density_offsets_rel is not None and not nominal_density:
             rho = rho * (1.0 + np.asarray(el.density_offsets_rel))

@@ -166,7 +166,7 @@ class AxisGradiometer:
 
     def phi_rad(self, z0_m: Array | float) -> Array:
         """Phi(close) - Phi(far) at each lower start z0."""
-        return self._phi(self.maps, np.atleast_1d(np.asarray(z0_m, float)))  # type: ignore[arg-type]
+        return self._phi(self.maps, np.atleast_1d(np.asarray(z0_m, float)))  # type: ignore[arg-type]  # maps are Fields
 
     def dphi_dz0_rad_m(self, z0_m: Array | float, step_m: float = FD_STEP_M) -> Array:
         """Central difference (Phi(z0 + h) - Phi(z0 - h)) / 2h."""
@@ -176,7 +176,7 @@ class AxisGradiometer:
     def dphi_dz0_accel_rad_m(self, z0_m: float) -> float:
         """The paper's form -(m/hbar)(oint_up a - oint_dw a), a = -U0', exact on-axis sum."""
         fields = [(OnAxisField(f, 1), sign) for f, sign in self.exact]
-        return float(self._phi(fields, np.array([z0_m]))[0])  # type: ignore[arg-type]
+        return float(self._phi(fields, np.array([z0_m]))[0])  # type: ignore[arg-type]  # OnAxisField is a Field
 
     def point(self, z0_m: float) -> Z0Point:
         top = z0_m + self.d_m + self.v0_m_s**2 / (2.0 * self.timing.g_m_s2)

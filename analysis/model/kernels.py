@@ -20,7 +20,7 @@ Array = NDArray[np.float64]
 
 
 @njit(cache=True, nogil=True)
-def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-untyped-def]
+def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):
     """sum_n a_n r^(2n) P_n,s(u): Horner in the local coordinate u of segment s."""
     n_seg = coef.shape[1]
     t = (z - z_min) / seg_m
@@ -40,7 +40,7 @@ def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-unty
 
 
 @njit(cache=True, nogil=True)
-def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_terms, a_n, out):  # type: ignore[no-untyped-def]
+def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_terms, a_n, out):
     for i in range(z0.shape[0]):
         acc = 0.0
         for j in range(t.shape[0]):

@@ -82,7 +82,9 @@ class CoilSystem:
 
 
 @njit(cache=True, nogil=True)
-def _b2_sums(x0, y0, z0, vx, vy, vz, t, w, short_on, T, g, vr, bias, short, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def _b2_sums(
+    x0, y0, z0, vx, vy, vz, t, w, short_on, T, g, vr, bias, short, out
+):  # pragma: no cover - compiled
     """out_i = sum_j w_j (B^2(r_a) + B^2(r_b)) / 2 at node t_j of atom i, arms as in
     trajectories.py (coil frame), the short coil added where short_on_j."""
     for i in range(z0.shape[0]):

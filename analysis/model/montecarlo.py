@@ -38,7 +38,8 @@ def _get(clouds: Clouds, path: str) -> float:
     node: object = clouds
     for part in path.split("."):
         node = getattr(node, part)
-    return float(node)  # type: ignore[arg-type]
+    assert isinstance(node, int | float), f"{path} is not a number"
+    return float(node)
 
 
 def _set(clouds: Clouds, path: str, value: float) -> Clouds:

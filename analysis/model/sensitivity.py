@@ -266,8 +266,8 @@ class StudyPlan:
             x = p.values_si(base)
             phi_b = None
             if self.magnetic:
-                b_mean = np.stack([r.phi_b_mean_rad for r in res])  # type: ignore[misc]
-                phi_b = figures(x, b_mean, res[0].phi_b_se_rad)  # type: ignore[arg-type]
+                b_mean = np.stack([r.phi_b_mean_rad for r in res])  # type: ignore[misc]  # set when magnetic
+                phi_b = figures(x, b_mean, res[0].phi_b_se_rad)  # type: ignore[arg-type]  # set when magnetic
             comp = res[0].compensation_rad
             rows.append(
                 ParameterResult(

@@ -89,7 +89,7 @@ cel.__doc__ = _cel.__doc__
 
 
 @njit(cache=True, nogil=True)
-def field_at(x, y, z, a, b, b0, zc):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def field_at(x, y, z, a, b, b0, zc):  # pragma: no cover - compiled
     """(bx, by, bz) in tesla at one point, for radius ``a``, half-length ``b``, B0 = ``b0`` (see
     ``coefficient_t``) and centre ``zc``: the module's equations, compiled (callable from other
     compiled loops)."""
@@ -112,7 +112,7 @@ def field_at(x, y, z, a, b, b0, zc):  # type: ignore[no-untyped-def]  # pragma: 
 
 
 @njit(cache=True, nogil=True)
-def _field_kernel(x, y, z, a, b, b0, zc, bx, by, bz):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def _field_kernel(x, y, z, a, b, b0, zc, bx, by, bz):  # pragma: no cover - compiled
     """field_at over arrays of points, into bx, by, bz."""
     for i in range(x.size):
         bx[i], by[i], bz[i] = field_at(x[i], y[i], z[i], a, b, b0, zc)

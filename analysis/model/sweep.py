@@ -17,7 +17,7 @@ depend on the chunking, the executor or the number of workers.
 from __future__ import annotations
 
 import itertools
-from collections.abc import Collection, Sequence
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import asdict, dataclass
 from functools import partial
 from typing import Any, Literal
@@ -68,7 +68,7 @@ def factorial(axes: Sequence[Axis]) -> Array:
     missing = [a.key for a in axes if a.n is None]
     if missing:
         raise ValueError(f"a factorial design needs a count per axis (KEY=LOW:HIGH:N): {missing}")
-    values = [np.linspace(a.low, a.high, a.n) for a in axes]  # type: ignore[arg-type]
+    values = [np.linspace(a.low, a.high, a.n or 0) for a in axes]  # every n given: checked above
     return np.array(list(itertools.product(*values)), dtype=float).reshape(-1, len(axes))
 
 
@@ -207,7 +207,7 @@ class Sweep:
         seeds = np.random.SeedSequence(self.settings.seed).spawn(len(self.points))
         base = self.base.model_dump(mode="json")
         keys = tuple(a.key for a in self.axes)
-        out = []
+        out: list[tuple[int, Callable[[], dict[str, list[Any]]]]] = []
         for t in range(self.n_chunks):
             if t in skip:
                 continue

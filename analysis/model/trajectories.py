@@ -110,7 +110,7 @@ def arm_offsets(t_s: Array, timing: Timing) -> tuple[Array, Array]:
 
 
 @njit(cache=True, nogil=True)
-def arm_positions(x0, y0, z0, vx, vy, vz, t, T, g, vr):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+def arm_positions(x0, y0, z0, vx, vy, vz, t, T, g, vr):  # pragma: no cover - compiled
     """(x, y, z_a, z_b) of one atom at time ``t`` (the module's equations; compiled, for the
     per-atom loops of the phase kernels)."""
     z = z0 + vz * t - 0.5 * g * t * t

@@ -10,7 +10,7 @@ from typing import Any
 from gctl.cli.common import UserError, add_json_option, print_json
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("analyze", help="analyze a campaign log and print G", description=__doc__)
     p.add_argument("log", metavar="LOG.mcap", help="campaign log written by gctl campaign run")
     p.add_argument(

@@ -97,7 +97,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_json_option(run)
     run.set_defaults(func=run_campaign)
     show = sub.add_parser("default-plan", help="print the shipped default plan (TOML)")
-    show.set_defaults(func=lambda _args: print(_default_plan(), end="") or 0)
+    show.set_defaults(func=_print_default_plan)
+
+
+def _print_default_plan(_args: argparse.Namespace) -> int:
+    print(_default_plan(), end="")
+    return 0
 
 
 def _default_plan() -> str:

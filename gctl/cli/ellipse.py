@@ -18,7 +18,7 @@ from gctl.cli.common import UserError, add_json_option, print_json
 FILE_STEM = "ellipse_bias"
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "ellipse",
         help="ellipse-fit estimators of the differential phase",

@@ -14,7 +14,7 @@ from gctl.cli.common import (
 from gctl.config import to_toml
 
 
-def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("model", help="the apparatus physics model", description=__doc__)
     msub = p.add_subparsers(dest="model_cmd", metavar="SUBCOMMAND", required=True)
 

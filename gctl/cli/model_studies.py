@@ -25,7 +25,7 @@ from gctl.cli.execution import add_executor_options, executor_from_args, progres
 PRELOAD = ("analysis.paper.study",)  # what the workers need, imported as they start
 
 
-def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(msub: argparse._SubParsersAction) -> None:
     opt = msub.add_parser(
         "optimize",
         help="Table 1 (T, d, z0) and Table 4 (short coil) optimizers, with the paper's values",

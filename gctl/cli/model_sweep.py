@@ -16,7 +16,7 @@ from gctl.cli.common import (
 from gctl.cli.execution import add_executor_options, executor_from_args, progress_bar
 
 
-def register(msub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(msub: argparse._SubParsersAction) -> None:
     p = msub.add_parser(
         "sweep",
         help="Phi_r (and Phi_B) over a design of config fields, into resumable Parquet",

@@ -13,16 +13,16 @@ from __future__ import annotations
 import argparse
 import json
 import signal
-import sys
 import threading
 
 from gctl.cli.common import UserError
+from gctl.drivers.kit import stop_on_stdin_eof
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint, session_config
 
 READY = "gctl-router ready"
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+def register(subparsers: argparse._SubParsersAction) -> None:
     p = subparsers.add_parser(
         "router",
         help="run a Zenoh router that nodes on other hosts --connect to",
@@ -62,7 +62,7 @@ def run_router(args: argparse.Namespace) -> int:
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     if args.exit_on_stdin_eof:
-        threading.Thread(target=lambda: (sys.stdin.read(), stop.set()), daemon=True).start()
+        threading.Thread(target=stop_on_stdin_eof, args=(stop,), daemon=True).start()
     try:
         session = zenoh.open(conf)
     except zenoh.ZError as exc:

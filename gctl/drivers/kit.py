@@ -237,7 +237,7 @@ def run_node(
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     if exit_on_stdin_eof:
-        threading.Thread(target=_stop_on_eof, args=(stop,), daemon=True).start()
+        threading.Thread(target=stop_on_stdin_eof, args=(stop,), daemon=True).start()
     where = f"listen={listen[0]}" if listen else f"connect={connect[0]}"
     devices = ",".join(d.spec.name for d in node.drivers)
 
@@ -247,6 +247,7 @@ def run_node(
     node.serve(listen, connect, stop, ready, config_file)
 
 
-def _stop_on_eof(stop: threading.Event) -> None:
+def stop_on_stdin_eof(stop: threading.Event) -> None:
+    """Set ``stop`` when stdin closes (the parent holding the pipe has exited)."""
     sys.stdin.read()
     stop.set()

@@ -55,6 +55,7 @@ class CurrentSource:
         self._inst = rm.open_resource(
             resource, read_termination="\n", write_termination="\n", timeout=timeout_ms
         )
+        # pyvisa types open_resource as a Resource; an SCPI source is message-based
         self.identity = self._inst.query("*IDN?").strip()  # type: ignore[attr-defined]
 
     def set_current(self, current_a: float) -> None:
@@ -120,7 +121,8 @@ class ScpiCoils(SettingsDriver[CoilSettings]):
             bias_current_a=self.bias.current_a(),
             short_current_a=self.short.current_a(),
             pulse_enabled=self._pulse_enabled,
-            **self._pulse,
+            pulse_start_after_pi_s=self._pulse["pulse_start_after_pi_s"],
+            pulse_duration_s=self._pulse["pulse_duration_s"],
         )
 
     def fault(self) -> str | None:

@@ -136,6 +136,11 @@ class RigClient:
         )
         return Pending(device, handler, reply_type).result()
 
+    def _matching(self, device: str) -> bool:
+        """Whether a queryable serves ``device``'s command key now."""
+        status = self._queriers[device].matching_status
+        return bool(status.matching)  # type: ignore[attr-defined]  # the stub says bool; it is a MatchingStatus
+
     def wait_ready(
         self, devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None, timeout_s: float = 10.0
     ) -> None:
@@ -144,7 +149,7 @@ class RigClient:
         deadline = time.monotonic() + timeout_s
         missing = [d.name for d in (self.devices if devices is None else devices)]
         while missing:
-            missing = [d for d in missing if not self._queriers[d].matching_status.matching]
+            missing = [d for d in missing if not self._matching(d)]
             if missing and time.monotonic() > deadline:
                 raise NoReplyError(f"rig {self.rig!r}: no node serves {', '.join(missing)}")
             if missing:

@@ -11,10 +11,19 @@ from typing import Annotated, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION: Literal[1] = 1
 KSign = Literal[1, -1]
 MAX_SHOT_ID = 2**63 - 1  # logged as int64
 Finite = Annotated[float, Field(allow_inf_nan=False)]
+
+
+def as_k_sign(k: int) -> KSign:
+    """``k`` as a k_eff direction (ValueError unless +1 or -1)."""
+    if k == 1:
+        return 1
+    if k == -1:
+        return -1
+    raise ValueError(f"k_sign must be +1 or -1, not {k!r}")
 
 
 class Message(BaseModel):

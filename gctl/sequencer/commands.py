@@ -23,7 +23,7 @@ from gctl.limits import Limits
 from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
 from gctl.protocol.devices import DeviceSpec, L, R, ReadEvery, S
 from gctl.protocol.echo import echo_mismatches
-from gctl.protocol.messages import Empty, Message, ShotResult, ShotTrigger
+from gctl.protocol.messages import Empty, ErrorReply, Message, ShotResult, ShotTrigger
 from gctl.sequencer.ports import Rig
 
 Write = Callable[[str, Message], None]  # (topic, message): into the run's log
@@ -47,7 +47,7 @@ class DeviceCommands:
         """Command ``settings`` unless they were the last ones commanded (and acknowledged)."""
         device = spec.name
         if self._requested.get(device) == settings:
-            return self._acks[device]  # type: ignore[return-value]
+            return self._acks[device]  # type: ignore[return-value]  # the ack of settings M
         self._requested.pop(device, None)
         self._write(records.device_topic(device, "cmd"), settings)
         try:
@@ -90,14 +90,16 @@ class DeviceCommands:
                 continue
             self._write(records.device_topic(spec.name, "reading"), reading)
 
-    def log_error(self, device: str, request: Message, error: object, message: str) -> None:
+    def log_error(
+        self, device: str, request: Message, error: ErrorReply | None, message: str
+    ) -> None:
         """A command (or shot trigger, or sensor read) that failed, on /errors."""
         self._write(
             records.ERRORS,
             records.CommandError(
                 device=device,
                 request=request.model_dump_json(),
-                error=error,  # type: ignore[arg-type]
+                error=error,
                 message=message,
             ),
         )

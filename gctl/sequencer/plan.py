@@ -3,6 +3,7 @@ runs. The plan is data; ``schedule`` expands it into blocks, the runner executes
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from importlib import resources
 from pathlib import Path
 from typing import Literal
@@ -112,7 +113,7 @@ def default_plan_text() -> str:
     return resources.files("gctl.plans").joinpath("default.toml").read_text("utf-8")
 
 
-def load_plan(path: Path | str | None, overrides: list[str] = ()) -> tuple[CampaignPlan, str]:
+def load_plan(path: Path | str | None, overrides: Sequence[str] = ()) -> tuple[CampaignPlan, str]:
     """(validated plan, raw TOML text); ``None`` is the shipped default plan."""
     import tomllib
 

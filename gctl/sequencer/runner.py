@@ -31,7 +31,14 @@ from gctl.errors import FitError, UserError
 from gctl.logfile import CampaignLog
 from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
 from gctl.protocol.devices import RAMAN, SHOT
-from gctl.protocol.messages import CoilSettings, Message, RamanSettings, ShotResult, ShotTrigger
+from gctl.protocol.messages import (
+    CoilSettings,
+    Message,
+    RamanSettings,
+    ShotResult,
+    ShotTrigger,
+    as_k_sign,
+)
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
 from gctl.sequencer.commands import DeviceCommands, rig_limits
@@ -130,7 +137,9 @@ class Sequencer:
             self.rig.wait_ready(timeout_s=timeout_s)
             limits = rig_limits(self.rig)
             positions = {b.position for b in self.blocks}
-            predicted = {p: self.predictor.delta_nu0_hz(p) for p in sorted(positions)}
+            predicted: dict[str, float] = {
+                p: self.predictor.delta_nu0_hz(p) for p in sorted(positions)
+            }
             problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
             if problems:
                 raise PlanError("plan refused by the rig's limits: " + "; ".join(problems))
@@ -252,17 +261,19 @@ class Sequencer:
     def _apply(self, spec: schedule.BlockSpec, detuning_hz: float) -> RamanSettings:
         """Command the block's settings (unless unchanged)."""
         acks = self.commands.ensure_all(schedule.block_settings(self.cfg, spec, detuning_hz))
-        return acks[RAMAN.name]  # type: ignore[return-value]
+        raman = acks[RAMAN.name]
+        assert isinstance(raman, RamanSettings)  # the RAMAN spec's readback
+        return raman
 
     def _block_record(
         self, index: int, spec: schedule.BlockSpec, ack: RamanSettings, n_shots: int
     ) -> records.Block:
         return records.Block(
             index=index,
-            kind=spec.kind,  # type: ignore[arg-type]
+            kind=spec.kind,
             position=spec.position,
             detuning_hz=ack.detuning_hz,
-            k_sign=spec.k_sign,  # type: ignore[arg-type]
+            k_sign=as_k_sign(spec.k_sign),
             k_reversal=spec.k_reversal,
             pulse_enabled=spec.pulse_enabled,
             first_shot_id=self._next_shot,
@@ -300,7 +311,9 @@ class Sequencer:
         for k in left:
             if self.pauses.interrupted() or lost or rejected:
                 break
-            trigger = ShotTrigger(shot_id=self._next_shot, k_sign=k)  # type: ignore[arg-type]
+            trigger = ShotTrigger(
+                shot_id=self._next_shot, k_sign=None if k is None else as_k_sign(k)
+            )
             pending.append((k, trigger, self.rig.request(SHOT, trigger)))
             self._next_shot += 1
             sent += 1

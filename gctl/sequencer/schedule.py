@@ -6,13 +6,13 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Literal
 
 from gctl.config.schema import ApparatusConfig
 from gctl.limits import LimitError, Limits
 from gctl.protocol.apparatus import coil_settings
 from gctl.protocol.devices import COILS, RAMAN, SOURCE_MASS, DeviceSpec
-from gctl.protocol.messages import Message, RamanSettings, SourceMassSettings
+from gctl.protocol.messages import Message, RamanSettings, SourceMassSettings, as_k_sign
 from gctl.sequencer.plan import LETTERS, CampaignPlan, Position
 
 # Measured on simulator logs (benchmarks/bench_campaign.py: 83 B/shot, zstd), rounded up.
@@ -24,7 +24,7 @@ class BlockSpec:
     """A block to run. Scan blocks: detuning = predicted Delta nu_0 + ``offset_hz``;
     measurement blocks: the scanned (or predicted) Delta nu_0 times (1 + offset_rel)."""
 
-    kind: str  # "scan" or "measure"
+    kind: Literal["scan", "measure"]
     position: Position
     n_shots: int
     k_sign: int
@@ -91,7 +91,7 @@ def block_settings(
     coils = coil_settings(cfg.coils).model_copy(update={"pulse_enabled": block.pulse_enabled})
     raman = RamanSettings(
         detuning_hz=detuning_hz,
-        k_sign=block.k_sign,  # type: ignore[arg-type]
+        k_sign=as_k_sign(block.k_sign),
         T_s=cfg.interferometer.T_s,
     )
     return [
