@@ -17,6 +17,7 @@ from typing import Any, Generic
 import zenoh
 from pydantic import ValidationError
 
+from gctl.config.loader import format_validation_error
 from gctl.errors import RigError
 from gctl.protocol.devices import REGISTRY, DeviceSpec, L, R, S
 from gctl.protocol.keys import (
@@ -28,6 +29,8 @@ from gctl.protocol.keys import (
     state_wildcard,
 )
 from gctl.protocol.messages import Empty, ErrorReply, M
+
+MAX_QUOTE = 300  # characters of a bad reply quoted in an error message
 
 
 class NoReplyError(RigError, RuntimeError):
@@ -66,13 +69,15 @@ class Pending(Generic[M]):
                 return self._reply_type.model_validate_json(reply.ok.payload.to_bytes())
             except ValidationError as exc:
                 name = self._reply_type.__name__
-                raise BadReplyError(f"{self._device}: invalid {name} reply: {exc}") from None
+                why = format_validation_error(exc, self._reply_type)[:MAX_QUOTE]
+                raise BadReplyError(f"{self._device}: invalid {name} reply: {why}") from None
         assert reply.err is not None
         text = reply.err.payload.to_bytes()
         try:
             error = ErrorReply.model_validate_json(text)
         except ValidationError:
-            raise NoReplyError(f"{self._device}: {text.decode(errors='replace')}") from None
+            quoted = text[:MAX_QUOTE].decode(errors="replace")
+            raise NoReplyError(f"{self._device}: {quoted}") from None
         raise RequestError(self._device, error)
 
 
