@@ -293,6 +293,8 @@ def run_campaign(args: argparse.Namespace) -> int:
         raise UserError(str(exc)) from None
     setup = _resume_setup(args) if args.resume else _new_setup(args)
     _refuse_existing(setup.out)
+    if refused := schedule.g_problems(setup.plan):
+        raise UserError(f"plan refused: {'; '.join(refused)}")
     blocks = schedule.scan_blocks(setup.plan) + schedule.measurement_blocks(setup.plan)
     check_room(setup.out, schedule.cost(setup.plan, blocks).log_bytes)
     plan = setup.plan

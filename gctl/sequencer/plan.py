@@ -15,7 +15,7 @@ from gctl.config.schema import Strict
 
 Position = Literal["close", "far"]
 LETTERS: dict[str, Position] = {"C": "close", "F": "far"}
-MIN_SHOTS_PER_FIT = 6  # an ellipse has 5 parameters
+MIN_SHOTS_PER_FIT = 12  # per ellipse: the analysis fits no fewer (analysis.blocks.MIN_SHOTS)
 
 
 class ScanPlan(Strict):
@@ -100,6 +100,12 @@ class CampaignPlan(Strict):
     )
     model_seed: int = Field(0, ge=0, description="seed of the model's atom samples")
     backend_seed: int = Field(0, ge=0, description="noise seed of an embedded simulator")
+    calibration: bool = Field(
+        False,
+        description="a calibration run (e.g. Delta nu_0 scans only) that is not meant to give "
+        "G: accepted even when its measurement cannot give two complete units per k_eff "
+        "direction",
+    )
 
     def shot_timeout(self) -> float:
         """A shot trigger's timeout (s): ``shot_timeout_s``, else the margin plus the window's
@@ -118,14 +124,19 @@ def load_plan(path: Path | str | None, overrides: Sequence[str] = ()) -> tuple[C
     import tomllib
 
     if path is None:
-        text, where = default_plan_text(), "default plan"
+        text, where = default_plan_text(), "the default plan"
     else:
+        where = f"plan {path}"
         try:
-            text, where = Path(path).read_text("utf-8"), str(path)
+            text = Path(path).read_text("utf-8")
         except OSError as exc:
             raise ConfigError(f"cannot read plan {path}: {exc.strerror}") from None
+        except UnicodeDecodeError as exc:
+            raise ConfigError(
+                f"{where} is not UTF-8 text (byte {exc.object[exc.start]:#04x} at {exc.start})"
+            ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(f"{where}: not valid TOML: {exc}") from None
-    return validate(CampaignPlan, apply_overrides(data, overrides), f"plan {where}"), text
+    return validate(CampaignPlan, apply_overrides(data, overrides), where), text

@@ -142,7 +142,7 @@ class Sequencer:
             }
             problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
             if problems:
-                raise PlanError("plan refused by the rig's limits: " + "; ".join(problems))
+                raise PlanError("plan refused: " + "; ".join(problems))
         except (PlanError, NoReplyError, RequestError, BadReplyError) as exc:
             self.machine.to("failed", str(exc))
             raise

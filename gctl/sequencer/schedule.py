@@ -13,7 +13,7 @@ from gctl.limits import LimitError, Limits
 from gctl.protocol.apparatus import coil_settings
 from gctl.protocol.devices import COILS, RAMAN, SOURCE_MASS, DeviceSpec
 from gctl.protocol.messages import Message, RamanSettings, SourceMassSettings, as_k_sign
-from gctl.sequencer.plan import LETTERS, CampaignPlan, Position
+from gctl.sequencer.plan import LETTERS, MIN_SHOTS_PER_FIT, CampaignPlan, Position
 
 # Measured on simulator logs (benchmarks/bench_campaign.py: 83 B/shot, zstd), rounded up.
 LOG_BYTES_PER_SHOT = 100
@@ -101,16 +101,42 @@ def block_settings(
     ]
 
 
+def g_problems(plan: CampaignPlan) -> list[str]:
+    """Why the plan's measurement cannot give G (empty: it can, or it is a calibration run):
+    G needs two complete units of the pattern per k_eff direction, each block with at least
+    MIN_SHOTS_PER_FIT shots per direction (analysis: unit_differences, fit_block)."""
+    if plan.calibration:
+        return []
+    m = plan.measurement
+    per_k = 2 if m.k_reversal else 1
+    blocks = measurement_blocks(plan)
+    usable = 0
+    for b in blocks:
+        if b.n_shots // per_k < MIN_SHOTS_PER_FIT:
+            break
+        usable += 1
+    units = usable // len(m.pattern)
+    if units >= 2:
+        return []
+    need = 2 * len(m.pattern) * m.shots_per_block
+    return [
+        f"the measurement gives {units} complete {m.pattern} unit(s) per k_eff direction "
+        f"({len(blocks)} blocks of up to {m.shots_per_block} shots) and G needs 2: plan at "
+        f"least {need} measurement shots, or set calibration = true for a run without G"
+    ]
+
+
 def check_plan(
     plan: CampaignPlan,
     cfg: ApparatusConfig,
     limits: Mapping[str, Limits],
     predicted_delta_nu0_hz: dict[str, float],
 ) -> list[str]:
-    """Every limit the settings of the plan's blocks would break (empty: fine), each once.
+    """Why the measurement cannot give G (g_problems), then every limit the settings of the
+    plan's blocks would break (empty: fine), each once.
     Measurement detunings are checked at the predicted Delta nu_0; the scanned value is
     checked again when it is commanded."""
-    problems: list[str] = []
+    problems: list[str] = g_problems(plan)
     for block in scan_blocks(plan) + measurement_blocks(plan):
         dnu0 = predicted_delta_nu0_hz[block.position]
         if block.kind == "scan":

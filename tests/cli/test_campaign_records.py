@@ -39,7 +39,7 @@ def test_an_existing_log_is_refused_before_anything_runs(tmp_path: Path) -> None
 
 def test_the_truth_is_sealed_beside_the_log_not_in_it(tmp_path: Path) -> None:
     plan = tmp_path / "plan.toml"
-    plan.write_text(small_plan("sealed", shots_per_point=40, total_shots=400))
+    plan.write_text(small_plan("sealed", shots_per_point=40, total_shots=800))
     out = tmp_path / "run.mcap"
     argv = ["campaign", "run", str(plan), "--out", str(out), "--no-progress", *FAST_SIM]
     done = gctl(*argv, "--truth-set", f"constants.G_m3_kg_s2={G_TRUE}", "--analysis-atoms", "300")

@@ -71,7 +71,8 @@ def test_shots_with_other_settings_are_rejected_and_fault_the_run(
 ) -> None:
     cfg = load_apparatus(None, None, [])
     plan, _ = load_plan(
-        None, ["scan.enabled=false", "measurement.total_shots=40", "model_atoms=200"]
+        None,
+        ["scan.enabled=false", "measurement.total_shots=40", "model_atoms=200", "calibration=true"],
     )
     backend = BackendInfo(kind="external", endpoint=lying_rig)
     with open_session(connect=[lying_rig]) as session:

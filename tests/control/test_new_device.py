@@ -32,7 +32,8 @@ from gctl.wiring import analysis_ports, zenoh_rig
 PLAN = [
     "scan.enabled=false",
     "measurement.shots_per_block=20",
-    "measurement.total_shots=80",  # 4 blocks, FCCF
+    "measurement.total_shots=80",  # 4 blocks, FCCF: no G (a calibration run)
+    "calibration=true",
     "model_atoms=200",
 ]
 

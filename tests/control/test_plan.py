@@ -77,3 +77,53 @@ def test_check_plan_lists_every_problem() -> None:
         "coils": CoilLimits(),
     }
     assert schedule.check_plan(plan, cfg, ok, {"close": -16.97e6, "far": 53.27e6}) == []
+
+
+@pytest.mark.parametrize(
+    ("overrides", "units"),
+    [
+        (["measurement.total_shots=600"], 1),  # 6 blocks of FCCF
+        (["measurement.total_shots=790"], 2),  # the 8th block has 90 shots: it completes a unit
+        (["measurement.total_shots=710"], 1),  # ... but 10 shots are too few to fit
+        (["measurement.total_shots=1600", "measurement.pattern='FCCCCF'"], 2),
+        (["measurement.total_shots=1100", "measurement.pattern='FCCCCF'"], 1),
+        (["measurement.total_shots=800", "measurement.k_reversal=true"], 2),
+        (["measurement.total_shots=790", "measurement.k_reversal=true"], 2),  # 45 + 45: fits
+        (["measurement.total_shots=720", "measurement.k_reversal=true"], 1),  # 10 + 10: not
+    ],
+)
+def test_a_plan_that_cannot_give_g_is_refused_unless_a_calibration(
+    overrides: list[str], units: int
+) -> None:
+    plan, _ = load_plan(None, overrides)
+    problems = schedule.g_problems(plan)
+    assert bool(problems) == (units < 2)
+    if problems:
+        assert f"gives {units} complete" in problems[0] and "calibration = true" in problems[0]
+    calibration, _ = load_plan(None, [*overrides, "calibration=true"])
+    assert schedule.g_problems(calibration) == []
+
+
+def test_the_plan_fits_as_few_shots_as_the_analysis() -> None:
+    from analysis.blocks import MIN_SHOTS
+    from gctl.sequencer.plan import MIN_SHOTS_PER_FIT
+
+    assert MIN_SHOTS_PER_FIT == MIN_SHOTS
+
+
+def test_plans_that_cannot_run_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gctl.cli import main
+
+    bad = tmp_path / "latin1.toml"
+    bad.write_bytes('name = "Gravité"\n'.encode("latin-1"))
+    for argv, message in (
+        (["campaign", "run", "--shots", "600"], "plan refused: the measurement gives 1 complete"),
+        (["campaign", "run", str(bad)], f"plan {bad} is not UTF-8 text (byte 0xe9 at 14)"),
+        (["campaign", "run", "--plan-set", "window=0"], "invalid the default plan: window = 0"),
+    ):
+        assert main([*argv, "--out", str(tmp_path / "x.mcap"), "--no-progress"]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and err[0].startswith(f"gctl: error: {message}"), err
+    assert not (tmp_path / "x.mcap").exists()

@@ -21,7 +21,7 @@ from gctl.sequencer.ports import Ports
 PLAN = [
     "rig=standin",
     "scan.offsets_hz=[-1e6, 0.0, 1e6]",
-    "scan.shots_per_point=10",
+    "scan.shots_per_point=12",
     "measurement.shots_per_block=20",
     "measurement.total_shots=160",  # 8 blocks: FCCF FCCF
 ]
@@ -45,7 +45,7 @@ def campaign(rig: StandInRig, live: RecordingLive, plan_overrides: list[str] = (
 def test_scans_then_measurement_at_the_fitted_detunings(tmp_path: Path) -> None:
     rig, live = StandInRig(), RecordingLive(FITTED)
     c = campaign(rig, live)
-    assert c.prepare().n_shots == 2 * 3 * 10 + 160
+    assert c.prepare().n_shots == 2 * 3 * 12 + 160
     assert live.warmed
     outcome = c.run(tmp_path / "run.mcap")
     assert outcome.status == "completed", outcome.message
@@ -62,7 +62,7 @@ def test_scans_then_measurement_at_the_fitted_detunings(tmp_path: Path) -> None:
     assert log.run_start is not None and log.run_start.run_id == "run-1"
     assert log.run_start.backend.kind == "external"
     assert log.run_stop is not None and log.run_stop.status == "completed"
-    assert log.n_shots == 220 == len(set(log.shots["shot_id"].tolist()))
+    assert log.n_shots == 232 == len(set(log.shots["shot_id"].tolist()))
     assert [s.delta_nu0_hz for s in log.scans] == [FITTED["close"], FITTED["far"]]
 
 
@@ -75,7 +75,7 @@ def test_a_failed_scan_fit_faults_before_the_measurement(tmp_path: Path) -> None
     assert live.blocks == []
     log = read_log(tmp_path / "run.mcap")
     assert log.run_stop is not None and log.run_stop.status == "fault"
-    assert log.n_shots == 3 * 10  # the close scan only
+    assert log.n_shots == 3 * 12  # the close scan only
 
 
 def test_shots_that_keep_reporting_other_settings_fault(tmp_path: Path) -> None:
@@ -94,7 +94,7 @@ def test_a_tampered_stretch_is_rejected_and_the_run_completes_verified(tmp_path:
     """Someone switches the pulse off for 5 shots: they are rejected, the run pauses, every
     setting is commanded again, and the block is completed with verified shots only."""
     rig = StandInRig()
-    tampered = set(range(85, 90))  # inside the second measurement block (triggers 81-100)
+    tampered = set(range(85, 90))  # inside the first measurement block (triggers 73-92)
 
     def pulse_off(shot: ShotResult) -> ShotResult:
         if len(rig.triggers) in tampered:
@@ -107,7 +107,7 @@ def test_a_tampered_stretch_is_rejected_and_the_run_completes_verified(tmp_path:
     outcome = c.run(tmp_path / "run.mcap")
     assert outcome.status == "completed", outcome.message
     log = read_log(tmp_path / "run.mcap")
-    assert log.n_shots == 220 and bool(log.shots["pulse_enabled"].all())
+    assert log.n_shots == 232 and bool(log.shots["pulse_enabled"].all())
     assert len(log.rejected) == len(tampered)  # all in flight together, then one pause
     assert all("pulse_enabled False but coils.pulse_enabled True" in r.reason for r in log.rejected)
     assert [e.kind for e in log.events].count("pause") == 1
