@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import logging
 import sys
 from collections.abc import Sequence
 
@@ -18,6 +19,12 @@ def build_parser() -> argparse.ArgumentParser:
         prog="gctl",
         description="Experiment control and analysis for measuring G by atom interferometry.",
     )
+    parser.add_argument("--version", action="version", version=version_text())
+    loud = parser.add_mutually_exclusive_group()
+    loud.add_argument(
+        "-v", "--verbose", action="store_true", help="log every module's info messages"
+    )
+    loud.add_argument("-q", "--quiet", action="store_true", help="log errors only")
     sub = parser.add_subparsers(dest="group", metavar="COMMAND", required=True)
     for name in GROUPS:
         try:
@@ -30,9 +37,25 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def version_text() -> str:
+    """'gctl 0.1.0 (git <revision>)', the revision where the source is a git checkout."""
+    from gctl import __version__
+    from gctl.provenance import git_revision
+
+    revision = git_revision()
+    return f"gctl {__version__}" + (f" (git {revision})" if revision else "")
+
+
+def configure_logging(verbose: bool, quiet: bool) -> None:
+    """Log lines on stderr as 'gctl <module>: LEVEL: message'; warnings by default."""
+    level = logging.INFO if verbose else logging.ERROR if quiet else logging.WARNING
+    logging.basicConfig(level=level, format="gctl %(name)s: %(levelname)s: %(message)s")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
+    configure_logging(args.verbose, args.quiet)
     try:
         return int(args.func(args) or 0)
     except UserError as exc:
