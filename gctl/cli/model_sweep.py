@@ -42,13 +42,19 @@ def register(msub: argparse._SubParsersAction) -> None:
     p.add_argument(
         "--sampling",
         choices=("plain", "matched"),
-        default="plain",
-        help="plain draws (default; the standard errors are exact) or moment-matched normals",
+        default="matched",
+        help="moment-matched antithetic normals (default, as gctl model tables: most of the "
+        "Monte Carlo noise cancels, the standard errors are upper bounds) or plain draws (exact "
+        "standard errors, far noisier values)",
     )
     p.add_argument("--magnetic", action="store_true", help="also Phi_B (~10x the cost)")
     p.add_argument("--chunk", type=int, default=25, metavar="N", help="points per fragment")
     p.add_argument(
-        "--out", type=Path, default=Path("sweep.parquet"), help="default ./sweep.parquet"
+        "--out",
+        type=Path,
+        default=Path("sweep.parquet"),
+        metavar="DIR",
+        help="a directory of Parquet fragments (default ./sweep.parquet)",
     )
     add_executor_options(p)
     p.set_defaults(func=cmd_sweep)
@@ -94,5 +100,19 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         f"{args.out}: {summary['points']} points in {summary['fragments']} fragments "
         f"({summary['resumed']} resumed, {summary['computed']} computed)"
     )
-    print("columns: " + ", ".join(summary["columns"]))
+    print("\n".join(value_lines(store.read().to_pylist(), [a.key for a in axes])))
     return 0
+
+
+def value_lines(rows: list[dict[str, object]], keys: list[str], most: int = 40) -> list[str]:
+    """The swept values and their results, one line per point (the first ``most``)."""
+    shown = [c for c in (rows[0] if rows else {}) if c == "phi_rad" or c.startswith("phi_")]
+    head = [*keys, *shown]
+    width = [max(14, len(h)) for h in head]
+    lines = ["  ".join(f"{h:>{w}}" for h, w in zip(head, width, strict=True))]
+    for row in rows[:most]:
+        values = (float(row[h]) for h in head)  # type: ignore[arg-type]  # numbers: the sweep's
+        lines.append("  ".join(f"{v:>{w}.9g}" for v, w in zip(values, width, strict=True)))
+    if len(rows) > most:
+        lines.append(f"... {len(rows) - most} more points in the Parquet fragments")
+    return lines
