@@ -89,7 +89,7 @@ class SweepSettings:
 
     n_atoms: int | None = None  # per cloud; None: the point's clouds.n_atoms
     seed: int = 0
-    sampling: Sampling = "plain"
+    sampling: Sampling = "matched"  # as the sensitivity tables: most Monte Carlo noise cancels
     offsets_rel: tuple[float, ...] = (0.001, 0.005, 0.01)
     magnetic: bool = False
 
