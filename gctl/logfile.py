@@ -1,54 +1,62 @@
 """Read a campaign log (MCAP) back: run records, shots as columns, blocks, scans, events.
 
-Reads the records in file order (never the summary or indexes), so a file whose writer was killed
-(no summary, no footer, a torn last chunk) reads up to its last complete chunk; ``truncated`` then
-says so. Chunks are CRC-checked; messages are parsed directly from the decompressed chunks and the
-shots decoded in one JSON call. Imports neither the simulator nor the analysis.
+Reads the records in file order (gctl.logscan: never the summary or indexes, except to count
+what a damaged chunk held), so a file whose writer was killed (no summary, no footer, a torn
+last chunk) reads up to its last complete chunk (``truncated`` says so), and a damaged chunk in
+the middle (CRC mismatch, bad compressed data, a torn record) is skipped, reading goes on at the
+next readable chunk, and ``damage`` says what was lost: the byte range, why, the messages per
+topic from the chunk's message index, and the shot ids missing between the neighbouring shots
+(shot ids are consecutive within a run). Shots are decoded batch by batch into columns
+(gctl.shotcolumns): no per-shot Python objects survive a batch. Imports neither the simulator
+nor the analysis.
 """
 
 from __future__ import annotations
 
-import os
-import struct
-import types
-import typing
-import zlib
+import mmap
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, BinaryIO, get_args, get_origin
+from typing import Any, BinaryIO
 
-import lz4.frame
 import numpy as np
-import pydantic_core
-import zstandard
-from mcap.exceptions import McapError
-from mcap.opcode import Opcode
 from numpy.typing import NDArray
 
-from gctl import records
-from gctl.errors import UserError
-from gctl.protocol.messages import SCHEMA_VERSION, ShotResult
+from gctl import logscan, records
+from gctl.shotcolumns import SHOT_COLUMNS, Columns, LogError, concatenate, decode_shots
 
-Columns = dict[str, NDArray[Any]]
-_RECORD_HEADER = struct.Struct("<BQ")  # opcode, record length
-
-
-def _dtype(annotation: Any) -> type[np.generic]:
-    if get_origin(annotation) is typing.Literal:
-        return np.int8
-    args = [a for a in get_args(annotation) if a is not type(None)]
-    base = args[0] if get_origin(annotation) in (typing.Union, types.UnionType) else annotation
-    if get_origin(base) is typing.Annotated:
-        base = get_args(base)[0]
-    return {bool: np.bool_, int: np.int64, float: np.float64, str: np.str_}[base]
+__all__ = ["SHOT_COLUMNS", "CampaignLog", "LogError", "LostData", "read_log"]
+BATCH_SHOTS = 50_000  # shots decoded at once: bounds the payloads held as bytes objects
 
 
-SHOT_COLUMNS: dict[str, type[np.generic]] = {
-    name: _dtype(f.annotation)
-    for name, f in ShotResult.model_fields.items()
-    if name != "schema_version"
-}
+@dataclass(frozen=True)
+class LostData:
+    """One unreadable stretch of a log (gctl.logscan.Damage) and the shots it cost.
+
+    n_shots: /shots messages the skipped chunk held, from its message index when intact,
+    otherwise the gap in the consecutive shot ids between the neighbouring readable shots
+    (None if neither is known, e.g. damage before the first or after the last shot).
+    shot_ids: (first, last) missing shot id from the neighbours, None if not bracketed.
+    """
+
+    offset: int
+    length_bytes: int
+    reason: str
+    n_shots: int | None
+    shot_ids: tuple[int, int] | None
+    lost: dict[str, int]
+    counted: bool
+
+    def line(self) -> str:
+        what = "an unknown number of shots" if self.n_shots is None else f"{self.n_shots} shots"
+        ids = f" (shot ids {self.shot_ids[0]}..{self.shot_ids[1]})" if self.shot_ids else ""
+        others = {t: n for t, n in self.lost.items() if t != records.SHOTS and n}
+        rest = f", also lost: {others}" if others else ""
+        counted = "" if self.counted else " (no message index: counted from the shot ids)"
+        return (
+            f"DAMAGED: bytes {self.offset}..{self.offset + self.length_bytes} skipped "
+            f"({self.reason}): {what} lost{ids}{rest}{counted}"
+        )
 
 
 @dataclass(frozen=True)
@@ -70,10 +78,17 @@ class CampaignLog:
     transitions: list[records.Transition] = field(default_factory=list)
     truncated: bool = False
     truncation_message: str = ""
+    damage: list[LostData] = field(default_factory=list)
 
     @property
     def n_shots(self) -> int:
         return int(self.shots["shot_id"].shape[0])
+
+    @property
+    def n_shots_lost(self) -> int | None:
+        """Shots lost to damage (None if some damage could not be counted)."""
+        counts = [d.n_shots for d in self.damage]
+        return None if None in counts else sum(c for c in counts if c is not None)
 
     def summary_lines(self) -> list[str]:
         start = self.run_start
@@ -88,32 +103,9 @@ class CampaignLog:
                 f"TRUNCATED (writer did not finish): recovered {self.n_shots} shots "
                 f"up to the last complete chunk ({self.truncation_message})"
             )
+        lines.extend(d.line() for d in self.damage)
         lines.extend(f"event {e.kind}: {e.message}" for e in self.events)
         return lines
-
-
-class LogError(UserError, ValueError):
-    """A file that is not a readable gctl campaign log (the message says why)."""
-
-
-def _columns(rows: list[Any]) -> Columns:
-    """One array per shot field, dtype from the ShotResult annotations."""
-    if not all(isinstance(r, dict) for r in rows):
-        raise LogError("a /shots message is not a JSON object")
-    bad = [r.get("schema_version") for r in rows if r.get("schema_version") != SCHEMA_VERSION]
-    if bad:
-        raise LogError(f"{len(bad)} shots with unknown schema_version {bad[0]!r}")
-    for name in SHOT_COLUMNS:
-        missing = sum(name not in r for r in rows)
-        if missing:
-            raise LogError(f"{missing} shots without the field {name!r}")
-    try:
-        return {
-            name: np.array([r[name] for r in rows], dtype=dtype)
-            for name, dtype in SHOT_COLUMNS.items()
-        }
-    except (TypeError, ValueError) as exc:
-        raise LogError(f"a /shots field has the wrong type: {exc}") from None
 
 
 def _block_column(shot_id: NDArray[np.int64], blocks: list[records.Block]) -> NDArray[np.int64]:
@@ -139,140 +131,124 @@ _MODELS: dict[str, type[records.Message]] = {
 }
 
 
-_MESSAGE_HEADER = struct.Struct("<HIQQ")  # channel id, sequence, log time, publish time
-
-
-_MAGIC = b"\x89MCAP0\r\n"
-_CHUNK_HEADER = struct.Struct("<QQQI")  # start time, end time, uncompressed size, crc
-
-
-def _decompress(compression: str, data: bytes, size: int) -> bytes:
-    if compression == "zstd":
-        return zstandard.decompress(data, size)
-    if compression == "lz4":
-        return bytes(lz4.frame.decompress(data))
-    if compression == "":
-        return data
-    raise McapError(f"unsupported chunk compression {compression!r}")
-
-
-def _read_chunk(body: bytes) -> bytes:
-    """The uncompressed, CRC-checked records of a Chunk record body."""
-    _t0, _t1, size, crc = _CHUNK_HEADER.unpack_from(body, 0)
-    pos = _CHUNK_HEADER.size
-    (name_len,) = struct.unpack_from("<I", body, pos)
-    compression = body[pos + 4 : pos + 4 + name_len].decode()
-    pos += 4 + name_len
-    (data_len,) = struct.unpack_from("<Q", body, pos)
-    data = _decompress(compression, body[pos + 8 : pos + 8 + data_len], size)
-    if crc != 0 and zlib.crc32(data) != crc:
-        raise McapError("chunk CRC mismatch")
-    return data
-
-
-def _records(data: bytes, topics: dict[int, str]) -> Iterator[tuple[str, bytes, int, int]]:
-    """(topic, payload, log time, publish time) of the Message records in ``data``,
-    registering Channel records."""
-    pos, end = 0, len(data)
-    while pos < end:
-        opcode, length = _RECORD_HEADER.unpack_from(data, pos)
-        body = pos + _RECORD_HEADER.size
-        pos = body + length
-        if pos > end:
-            raise McapError("record runs past the end of its chunk")
-        if opcode == Opcode.MESSAGE:
-            channel_id, _seq, log_time, publish_time = _MESSAGE_HEADER.unpack_from(data, body)
-            yield (
-                topics[channel_id],
-                data[body + _MESSAGE_HEADER.size : pos],
-                log_time,
-                publish_time,
-            )
-        elif opcode == Opcode.CHANNEL:
-            channel_id, _schema_id, topic_len = struct.unpack_from("<HHI", data, body)
-            topics[channel_id] = data[body + 8 : body + 8 + topic_len].decode()
-
-
 def check_magic(f: BinaryIO) -> None:
     """LogError unless ``f`` starts with the MCAP magic (an empty file is named as such)."""
-    head = f.read(len(_MAGIC))
+    head = f.read(len(logscan.MAGIC))
     if not head:
         raise LogError("empty file (zero length), not an MCAP log")
-    if head != _MAGIC:
+    if head != logscan.MAGIC:
         raise LogError("not an MCAP file (bad magic)")
 
 
-def iter_log(f: BinaryIO) -> Iterator[tuple[str, bytes, int, int]]:
-    """(topic, payload, log time, publish time) in file order up to the data end (the summary
-    repeats what came before). Parsed directly: mcap's record objects cost ~15 us per message
-    and index entry."""
-    check_magic(f)
-    size = os.fstat(f.fileno()).st_size
-    topics: dict[int, str] = {}
-    while True:
-        head = f.read(_RECORD_HEADER.size)
-        if not head:
-            raise EOFError("file ends before the data-end record")
-        if len(head) < _RECORD_HEADER.size:
-            raise EOFError("file ends inside a record header")
-        opcode, length = _RECORD_HEADER.unpack(head)
-        if length > size - f.tell():  # a torn or corrupt length: never read past the end
-            raise EOFError(f"file ends inside a record ({length} bytes announced)")
-        body = f.read(length)
-        if len(body) < length:
-            raise EOFError("file ends inside a record")
-        if opcode == Opcode.CHUNK:
-            yield from _records(_read_chunk(body), topics)
-        elif opcode in (Opcode.MESSAGE, Opcode.CHANNEL):
-            yield from _records(head + body, topics)
-        elif opcode in (Opcode.DATA_END, Opcode.FOOTER):
-            return
+class LogReader:
+    """The readable messages of a log in file order (``chunks``), then ``result``: the damage
+    met and why reading ended early (gctl.logscan.ScanResult)."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.result = logscan.ScanResult()
+
+    def chunks(self) -> Iterator[list[tuple[str, logscan.Message]]]:
+        """(topic, message) of each readable chunk; LogError if the file is not MCAP."""
+        with self.path.open("rb") as f:
+            check_magic(f)
+            with mmap.mmap(f.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+                topic = self.result.registry.topic
+                for messages in logscan.scan(mm, self.result):
+                    yield [(topic(m[0]), m) for m in messages]
+
+
+def _lost(
+    damage: list[tuple[logscan.Damage, int]],
+    shot_id: NDArray[np.int64],
+    segments: list[records.Block],
+) -> list[LostData]:
+    """LostData of each damage, given the number of readable shots before it. Shot ids are
+    consecutive within a run, so the ids lost between two readable shots are the gap; before
+    the first readable shot they start at the first Block record's first shot id (when that
+    record was read), else (and after the last readable shot) they follow from the
+    message-index count."""
+    first_block = min((b.first_shot_id for b in segments), default=None)
+    merged: list[tuple[logscan.Damage, int]] = []
+    for d, k in damage:  # damage with no readable shot between is one stretch
+        if merged and merged[-1][1] == k:
+            prev = merged[-1][0]
+            lost = {t: prev.lost.get(t, 0) + d.lost.get(t, 0) for t in prev.lost | d.lost}
+            d = logscan.Damage(
+                prev.offset, d.end, f"{prev.reason}; {d.reason}", lost, prev.counted and d.counted
+            )
+            merged.pop()
+        merged.append((d, k))
+    out = []
+    for d, k in merged:
+        n: int | None = d.lost.get(records.SHOTS, 0) if d.counted else None
+        ids = None
+        if 0 < k < shot_id.size:
+            first, last = int(shot_id[k - 1]) + 1, int(shot_id[k]) - 1
+            ids = (first, last) if last >= first else None
+            n = last - first + 1 if n is None else n
+        elif k == 0 and n is None and shot_id.size and first_block is not None:
+            if first_block <= shot_id[0]:
+                n = int(shot_id[0]) - first_block
+                ids = (first_block, int(shot_id[0]) - 1) if n else None
+        elif n and shot_id.size:
+            ids = (int(shot_id[0]) - n, int(shot_id[0]) - 1) if k == 0 else None
+            ids = (int(shot_id[-1]) + 1, int(shot_id[-1]) + n) if k == shot_id.size else ids
+        out.append(LostData(d.offset, d.end - d.offset, d.reason, n, ids, dict(d.lost), d.counted))
+    return out
 
 
 def read_log(path: Path | str) -> CampaignLog:
-    """Read a whole campaign log; works on finished files and on files of killed writers
-    (everything up to the last complete chunk)."""
+    """Read a whole campaign log; works on finished files, on files of killed writers
+    (everything up to the last complete chunk) and on damaged files (everything but the
+    damaged chunks, listed in ``damage``)."""
     path = Path(path)
-    shot_payloads: list[bytes] = []
+    reader = LogReader(path)
+    payloads: list[bytes] = []
+    batches: list[Columns] = []
+    n_shots = 0
     lists: dict[str, list[Any]] = {topic: [] for topic in _MODELS}
     start: records.RunStart | None = None
     stop: records.RunStop | None = None
-    truncated, message = False, ""
-    with path.open("rb") as f:
-        check_magic(f)
-        f.seek(0)
-        try:
-            for topic, data, _t_log, _t_pub in iter_log(f):
+    damage: list[tuple[logscan.Damage, int]] = []
+    try:
+        for chunk in reader.chunks():
+            damage += [(d, n_shots) for d in reader.result.damage[len(damage) :]]
+            for topic, m in chunk:
                 if topic == records.SHOTS:
-                    shot_payloads.append(data)
+                    payloads.append(m[4])
                 elif topic in _MODELS:
-                    lists[topic].append(_MODELS[topic].model_validate_json(data))
+                    lists[topic].append(_MODELS[topic].model_validate_json(m[4]))
                 elif topic == records.RUN_START:
-                    start = records.run_start_from_json(data)
+                    start = records.run_start_from_json(m[4])
                 elif topic == records.RUN_STOP:
-                    stop = records.RunStop.model_validate_json(data)
-        except (McapError, EOFError, ValueError, KeyError, struct.error) as exc:
-            truncated, message = True, f"{type(exc).__name__}: {exc}"
-    if start is None and not shot_payloads:
+                    stop = records.RunStop.model_validate_json(m[4])
+            n_shots += sum(topic == records.SHOTS for topic, _ in chunk)
+            if len(payloads) >= BATCH_SHOTS:
+                batches.append(decode_shots(payloads))
+                payloads = []
+    except ValueError as exc:  # a record that parses as MCAP but not as its gctl model
+        if isinstance(exc, LogError):
+            raise
+        raise LogError(f"a record does not validate: {exc}") from None
+    damage += [(d, n_shots) for d in reader.result.damage[len(damage) :]]
+    truncated, message = bool(reader.result.truncated), reader.result.truncated
+    if start is None and not n_shots:
         why = f" ({message})" if truncated else ""
         raise LogError(f"not a gctl campaign log: no /run/start record and no shots{why}")
-    try:
-        rows = pydantic_core.from_json(b"[" + b",".join(shot_payloads) + b"]", cache_strings="keys")
-    except ValueError as exc:
-        raise LogError(f"a /shots message is not valid JSON: {exc}") from None
-    shots = _columns(rows)
+    batches.append(decode_shots(payloads))
+    shots = concatenate(batches)
     segments = lists[records.BLOCKS]
     shots["block"] = _block_column(shots["shot_id"], segments)
     first: dict[int, records.Block] = {}
     for b in segments:
         first.setdefault(b.index, b)
-    blocks = list(first.values())
     return CampaignLog(
         path=path,
         run_start=start,
         run_stop=stop,
         shots=shots,
-        blocks=blocks,
+        blocks=list(first.values()),
         segments=segments,
         scans=lists[records.SCAN],
         events=lists[records.EVENTS],
@@ -280,4 +256,5 @@ def read_log(path: Path | str) -> CampaignLog:
         transitions=lists[records.RUN_STATE],
         truncated=truncated,
         truncation_message=message,
+        damage=_lost(damage, shots["shot_id"], segments),
     )

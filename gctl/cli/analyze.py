@@ -26,8 +26,36 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
         default=None,
         help="atoms per cloud for the model's cloud averages (default 20000)",
     )
+    p.add_argument(
+        "--accept-damaged",
+        action="store_true",
+        help="exit 0 with G from a damaged log (damaged chunks skipped; default: exit 3)",
+    )
     add_json_option(p)
     p.set_defaults(func=cmd_analyze)
+
+
+DAMAGED_EXIT = 3  # G printed, but from a log with unreadable chunks (--accept-damaged: 0)
+
+
+def damage_json(log: Any) -> dict[str, Any]:
+    """What a damaged log lost (gctl.logfile.LostData), for --json."""
+    return {
+        "damaged": bool(log.damage),
+        "n_shots_lost": log.n_shots_lost,
+        "damage": [
+            {
+                "offset_bytes": d.offset,
+                "length_bytes": d.length_bytes,
+                "reason": d.reason,
+                "n_shots": d.n_shots,
+                "shot_ids": list(d.shot_ids) if d.shot_ids else None,
+                "lost_by_topic": d.lost,
+                "counted_from_index": d.counted,
+            }
+            for d in log.damage
+        ],
+    }
 
 
 def result_json(result: Any) -> dict[str, Any]:
@@ -37,6 +65,7 @@ def result_json(result: Any) -> dict[str, Any]:
         "log": str(result.log.path),
         "n_shots": result.log.n_shots,
         "truncated": result.log.truncated,
+        **damage_json(result.log),
         "method": result.method,
         "blocks": [
             {
@@ -109,6 +138,8 @@ def cmd_analyze(args: argparse.Namespace) -> int:
                 f"last complete chunk ({log.truncation_message})",
                 file=sys.stderr,
             )
+        for d in log.damage:
+            print(f"gctl: {path}: {d.line()}", file=sys.stderr)
         settings = AnalysisSettings(
             **({"model_atoms": args.model_atoms} if args.model_atoms else {})
         )
@@ -128,4 +159,15 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         print("\n".join(result.summary_lines()))
         if args.plots:
             print("plots: " + ", ".join(str(p) for p in written))
-    return 0 if result.g is not None else 1
+    if result.g is None:
+        return 1
+    if log.damage and not args.accept_damaged:
+        lost = "an unknown number of" if log.n_shots_lost is None else str(log.n_shots_lost)
+        print(
+            f"gctl: {path}: G IS FROM A DAMAGED LOG: {lost} shots lost in "
+            f"{len(log.damage)} unreadable stretch(es) (listed above); exit {DAMAGED_EXIT} "
+            "(--accept-damaged: 0)",
+            file=sys.stderr,
+        )
+        return DAMAGED_EXIT
+    return 0

@@ -24,6 +24,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run_info(args: argparse.Namespace) -> int:
+    from gctl.cli.analyze import damage_json
     from gctl.logfile import read_log
 
     path = Path(args.path)
@@ -41,6 +42,7 @@ def run_info(args: argparse.Namespace) -> int:
                 "n_blocks": len(log.blocks),
                 "truncated": log.truncated,
                 "truncation": log.truncation_message,
+                **damage_json(log),
                 "run_start": log.run_start.model_dump(mode="json", exclude={"plan_toml"})
                 if log.run_start
                 else None,
