@@ -12,7 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.ellipse import EllipseFit, Method, fit_ellipse
+from analysis.ellipse import DEFAULT_METHOD, EllipseFit, Method, fit_ellipse
+from analysis.ellipse_hyper import fit_hyper_groups
 from gctl.logfile import CampaignLog
 from gctl.records import ScanFit
 
@@ -62,24 +63,53 @@ class Differences:
         return float(self.d_rad.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
 
 
-def fit_blocks(log: CampaignLog, method: Method = "direct") -> list[BlockPhase]:
-    """Fit each block (and each k_eff direction within a k-reversal block)."""
+def fit_blocks(log: CampaignLog, method: Method = DEFAULT_METHOD) -> list[BlockPhase]:
+    """Fit each block (and each k_eff direction within a k-reversal block). The shots are
+    grouped by one stable sort (O(N log N), not a scan of all shots per block); "hyper" fits
+    every group in one vectorized pass (analysis.ellipse_hyper)."""
     s = log.shots
+    by_index = {b.index: b for b in log.blocks}
+    in_block = np.flatnonzero(np.isin(s["block"], list(by_index)))
+    k_plus = s["k_sign"][in_block] > 0
+    order = in_block[np.lexsort((~k_plus, s["block"][in_block]))]  # block, then k +1 first
+    keys = np.stack([s["block"][order], s["k_sign"][order]])
+    edges = np.flatnonzero(np.any(keys[:, 1:] != keys[:, :-1], axis=0)) + 1
+    groups = np.split(order, edges) if order.size else []
+    x, y = s["p_lower"][order], s["p_upper"][order]
+    n = np.array([g.size for g in groups], dtype=np.intp)
+    usable = n >= MIN_SHOTS
+    batch: list[EllipseFit] = fit_hyper_groups(x, y, n) if method == "hyper" else []
     out = []
-    for b in log.blocks:
-        sel = s["block"] == b.index
-        out += fit_block(
-            b.index,
-            b.kind,
-            b.position,
-            b.detuning_hz,
-            s["k_sign"][sel],
-            s["timestamp_s"][sel],
-            s["p_upper"][sel],
-            s["p_lower"][sel],
-            method,
-        )
+    for k, g in enumerate(groups):
+        b = by_index[int(s["block"][g[0]])]
+        fit = None
+        if usable[k]:
+            fit = batch[k] if batch else fit_ellipse(s["p_lower"][g], s["p_upper"][g], method)
+        t_mid = float(np.median(s["timestamp_s"][g]))
+        k_sign = int(s["k_sign"][g[0]])
+        out.append(_phase(b.index, b.kind, b.position, b.detuning_hz, k_sign, t_mid, g.size, fit))
     return out
+
+
+def _phase(
+    index: int,
+    kind: str,
+    position: str,
+    detuning_hz: float,
+    k_sign: int,
+    t_mid_s: float,
+    n: int,
+    fit: EllipseFit | None,
+) -> BlockPhase:
+    """The BlockPhase of one fit (None: too few shots), flagged as the reduction needs."""
+    flag = f"only {n} shots (< {MIN_SHOTS})"
+    if fit is not None:
+        flag = ""
+        if not fit.success:
+            flag = f"fit failed: {fit.message}"
+        elif min(fit.phi_rad, np.pi - fit.phi_rad) < EDGE_RAD:
+            flag = f"phase {fit.phi_rad:.3f} rad within {EDGE_RAD} rad of 0 or pi (biased)"
+    return BlockPhase(index, kind, position, detuning_hz, k_sign, t_mid_s, n, fit, flag)
 
 
 def fit_block(
@@ -91,7 +121,7 @@ def fit_block(
     timestamp_s: Array,
     p_upper: Array,
     p_lower: Array,
-    method: Method = "direct",
+    method: Method = DEFAULT_METHOD,
 ) -> list[BlockPhase]:
     """The shots of one block: one BlockPhase per k_eff direction present (+1 first)."""
     out = []
@@ -101,15 +131,10 @@ def fit_block(
         if n == 0:
             continue
         t_mid = float(np.median(timestamp_s[sel]))
-        fit, flag = None, f"only {n} shots (< {MIN_SHOTS})"
+        fit = None
         if n >= MIN_SHOTS:
             fit = fit_ellipse(p_lower[sel], p_upper[sel], method=method, phase_sign=1)
-            flag = ""
-            if not fit.success:
-                flag = f"fit failed: {fit.message}"
-            elif min(fit.phi_rad, np.pi - fit.phi_rad) < EDGE_RAD:
-                flag = f"phase {fit.phi_rad:.3f} rad within {EDGE_RAD} rad of 0 or pi (biased)"
-        out.append(BlockPhase(index, kind, position, detuning_hz, k, t_mid, n, fit, flag))
+        out.append(_phase(index, kind, position, detuning_hz, k, t_mid, n, fit))
     return out
 
 

@@ -20,7 +20,7 @@ from analysis.blocks import (
     reduce_scan,
     unit_differences,
 )
-from analysis.ellipse import Method
+from analysis.ellipse import DEFAULT_METHOD, Method
 from analysis.gvalue import (
     CODATA_2022_G,
     AnalysisSettings,
@@ -170,7 +170,7 @@ def reduce_measurement(blocks: list[BlockPhase], pattern: str, model: CampaignMo
 
 def analyze(
     log: CampaignLog,
-    method: Method = "direct",
+    method: Method = DEFAULT_METHOD,
     settings: AnalysisSettings | None = None,
     models: ModelCache | None = None,
 ) -> CampaignResult:
@@ -199,6 +199,6 @@ def analyze(
 
 
 def analyze_log(
-    path: Path | str, method: Method = "direct", settings: AnalysisSettings | None = None
+    path: Path | str, method: Method = DEFAULT_METHOD, settings: AnalysisSettings | None = None
 ) -> CampaignResult:
     return analyze(read_log(path), method, settings)

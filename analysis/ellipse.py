@@ -15,6 +15,10 @@ determine Phi only in [0, pi]. The sign must come from the setup, e.g. the magne
 Phi_B ~ +pi/2 put on the upper cloud: ``phase_sign=+1`` returns Phi in [0, pi], ``-1`` in [-pi, 0].
 
 Estimators (``fit_ellipse(method=...)``):
+- "hyper" (the default of the campaign analysis): HyperLS, the algebraic fit with its bias
+  removed to second order in the noise (analysis.ellipse_hyper, many ellipses at once); no bias
+  at the 1e-4 level on a phase difference near pi/2 at sigma / B = 3 %, where "direct" shrinks
+  it by 0.7 % (docs/ellipse.md).
 - "direct": Halir & Flusser (1998) numerically stable version of the ellipse-specific algebraic
   fit of Fitzgibbon, Pilu & Fisher (1999). Fast, biased when the ellipse is thin (Phi near 0, pi).
 - "geometric": maximum likelihood with one angle t_i per point (orthogonal-distance fit) by
@@ -27,7 +31,7 @@ The whole derivation, the Cramer-Rao expression and the bias study are in docs/e
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
@@ -36,8 +40,9 @@ from numpy.typing import ArrayLike, NDArray
 from gctl.errors import GctlError
 
 Array = NDArray[np.float64]
-Method = Literal["direct", "geometric", "bayesian"]
-METHODS: tuple[Method, ...] = ("direct", "geometric", "bayesian")
+Method = Literal["hyper", "direct", "geometric", "bayesian"]
+METHODS: tuple[Method, ...] = ("hyper", "direct", "geometric", "bayesian")
+DEFAULT_METHOD: Method = "hyper"  # of gctl analyze and the campaign's live and final analysis
 MIN_POINTS = 6
 MAX_NOISE_REL = 0.3  # sigma / B above which the points are a blob, not an ellipse
 
@@ -150,12 +155,25 @@ def _direct_conic(u: Array, v: Array) -> Array:
 def _closest_angles(u: Array, v: Array, p: Array, n_newton: int = 8) -> Array:
     """Angle t_i of the point of x = B_x cos t, y = B_y cos(t + Phi) nearest to (u_i, v_i).
 
-    (u, v) are relative to the centre, p = (A_x, A_y, B_x, B_y, Phi). A 64-point scan in t
-    followed by Newton steps on d/dt |r|^2 = 0 (gradient steps where the curvature is negative).
+    (u, v) are relative to the centre, p = (A_x, A_y, B_x, B_y, Phi), each a number or one
+    value per point (many ellipses at once, analysis.ellipse_hyper). The compiled kernel
+    (analysis.ellipse_kernels) of the steps of ``_closest_angles_reference``.
     """
+    from analysis.ellipse_kernels import closest_angles
+
+    per_point = [np.ascontiguousarray(np.broadcast_to(q, u.shape), dtype=float) for q in p[2:]]
+    out = np.empty(u.shape)
+    closest_angles(np.ascontiguousarray(u), np.ascontiguousarray(v), *per_point, n_newton, out)
+    return out
+
+
+def _closest_angles_reference(u: Array, v: Array, p: Array, n_newton: int = 8) -> Array:
+    """The readable numpy form of ``_closest_angles``: a 64-point scan in t followed by Newton
+    steps on d/dt |r|^2 = 0 (gradient steps where the curvature is negative)."""
     _, _, b_x, b_y, phi = p
     grid = np.linspace(0.0, 2.0 * np.pi, 64, endpoint=False)
-    dist = (u[:, None] - b_x * np.cos(grid)) ** 2 + (v[:, None] - b_y * np.cos(grid + phi)) ** 2
+    bx, by, ph = (np.asarray(q)[..., None] for q in (b_x, b_y, phi))
+    dist = (u[:, None] - bx * np.cos(grid)) ** 2 + (v[:, None] - by * np.cos(grid + ph)) ** 2
     t = grid[np.argmin(dist, axis=1)]
     for _ in range(n_newton):
         rx, ry = u - b_x * np.cos(t), v - b_y * np.cos(t + phi)
@@ -300,6 +318,11 @@ def fit_ellipse(
         return _failure(method, n, f"{bad} of {n} points are not finite; drop them before fitting")
     if n < MIN_POINTS:
         return _failure(method, n, f"{n} points; an ellipse fit needs at least {MIN_POINTS}")
+    if method == "hyper":
+        from analysis.ellipse_hyper import fit_hyper_groups  # here: it imports this module
+
+        fit = fit_hyper_groups(x_arr, y_arr, np.array([n]))[0]
+        return replace(fit, phi_rad=phase_sign * fit.phi_rad) if fit.success else fit
     try:
         p = _direct(x_arr, y_arr)
         t = _closest_angles(x_arr - p[0], y_arr - p[1], p)

@@ -15,9 +15,10 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("log", metavar="LOG.mcap", help="campaign log written by gctl campaign run")
     p.add_argument(
         "--method",
-        choices=["direct", "geometric", "bayesian"],
-        default="direct",
-        help="ellipse estimator (default: direct)",
+        choices=["hyper", "direct", "geometric", "bayesian"],
+        default="hyper",
+        help="ellipse estimator (default: hyper, the bias-corrected algebraic fit; "
+        "docs/ellipse.md)",
     )
     p.add_argument("--plots", metavar="DIR", help="write PNG figures into DIR")
     p.add_argument(

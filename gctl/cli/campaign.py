@@ -398,7 +398,7 @@ def _report(
     result, problem = None, ""
     if outcome.status != "fault":
         try:
-            result = analyze(log, "direct", settings, models)
+            result = analyze(log, settings=settings, models=models)
         except AnalysisError as exc:
             problem = str(exc)
     if args.json:
