@@ -7,6 +7,7 @@ Reads only the columns of a campaign log (gctl.logfile.CampaignLog), never the s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -191,42 +192,83 @@ def reduce_scan(
     )
 
 
-def unit_differences(
-    phases: list[BlockPhase], pattern: str, k_sign: int, compensation_rad: dict[float, float]
-) -> Differences | None:
-    """Group the measurement blocks of one k_eff direction into consecutive units of
-    ``len(pattern)`` blocks (FCCF: symmetric in time, so a linear drift cancels) and take
-    mean(F) - mean(C) in each, after removing the model compensation phase of each block's
-    detuning (``compensation_rad[detuning_hz]``). Units with a flagged block are dropped."""
-    meas = sorted(
-        (b for b in phases if b.kind == "measure" and b.k_sign == k_sign),
-        key=lambda b: (b.index, b.t_mid_s),
-    )
-    size = len(pattern)
-    t, d = [], []
-    nu_c = nu_f = float("nan")
-    for start in range(0, len(meas) - size + 1, size):
-        unit = meas[start : start + size]
+class UnitStream:
+    """Far-minus-close units of one k_eff direction, fed one measurement block at a time in
+    block order (constant work per block): consecutive groups of ``len(pattern)`` blocks
+    (FCCF: symmetric in time, so a linear drift cancels), each giving mean(F) - mean(C) after
+    removing the model compensation phase of each block's detuning (``compensation_rad(nu)``);
+    a unit with a flagged block is dropped. The mean and its standard error are kept by
+    Welford's update (numerically stable), so the running G costs O(1) per block."""
+
+    def __init__(
+        self, pattern: str, k_sign: int, compensation_rad: Callable[[float], float]
+    ) -> None:
+        self.size = len(pattern)
+        self.k_sign = k_sign
+        self.compensation_rad = compensation_rad
+        self._unit: list[BlockPhase] = []
+        self.t_s: list[float] = []
+        self.d_rad: list[float] = []
+        self.detunings_hz = (float("nan"), float("nan"))  # close, far of the last unit
+        self._mean = self._m2 = 0.0
+
+    def add(self, b: BlockPhase) -> None:
+        self._unit.append(b)
+        if len(self._unit) < self.size:
+            return
+        unit, self._unit = self._unit, []
         if not all(b.ok and b.fit is not None for b in unit):
-            continue
+            return
         far = [b for b in unit if b.position == "far"]
         close = [b for b in unit if b.position == "close"]
         if not far or not close:
-            continue
+            return
+        d = self._corrected(far) - self._corrected(close)
+        self.t_s.append(float(np.mean([b.t_mid_s for b in unit])))
+        self.d_rad.append(d)
+        self.detunings_hz = (close[0].detuning_hz, far[0].detuning_hz)
+        delta = d - self._mean
+        self._mean += delta / len(self.d_rad)
+        self._m2 += delta * (d - self._mean)
 
-        def corrected(bs: list[BlockPhase]) -> float:
-            return float(
-                np.mean(
-                    [
-                        b.fit.phi_rad - compensation_rad[b.detuning_hz]  # type: ignore[union-attr]
-                        for b in bs
-                    ]
-                )
-            )
+    def _corrected(self, bs: list[BlockPhase]) -> float:
+        phases = [b.fit.phi_rad - self.compensation_rad(b.detuning_hz) for b in bs if b.fit]
+        return float(np.mean(phases))
 
-        d.append(corrected(far) - corrected(close))
-        t.append(float(np.mean([b.t_mid_s for b in unit])))
-        nu_c, nu_f = close[0].detuning_hz, far[0].detuning_hz
-    if not d:
-        return None
-    return Differences(k_sign, np.array(t), np.array(d), size, nu_c, nu_f)
+    @property
+    def n_units(self) -> int:
+        return len(self.d_rad)
+
+    @property
+    def mean_rad(self) -> float:
+        return self._mean
+
+    @property
+    def std_err_rad(self) -> float:
+        """Standard error from the scatter of the units (NaN below 2)."""
+        n = len(self.d_rad)
+        return math.sqrt(self._m2 / (n - 1) / n) if n > 1 else float("nan")
+
+    def differences(self) -> Differences | None:
+        if not self.d_rad:
+            return None
+        nu_c, nu_f = self.detunings_hz
+        return Differences(
+            self.k_sign, np.array(self.t_s), np.array(self.d_rad), self.size, nu_c, nu_f
+        )
+
+
+def measurement_order(phases: list[BlockPhase], k_sign: int) -> list[BlockPhase]:
+    """The measurement blocks of one k_eff direction in block order."""
+    meas = (b for b in phases if b.kind == "measure" and b.k_sign == k_sign)
+    return sorted(meas, key=lambda b: (b.index, b.t_mid_s))
+
+
+def unit_differences(
+    phases: list[BlockPhase], pattern: str, k_sign: int, compensation_rad: dict[float, float]
+) -> Differences | None:
+    """The units (``UnitStream``) of the measurement blocks of one k_eff direction."""
+    stream = UnitStream(pattern, k_sign, compensation_rad.__getitem__)
+    for b in measurement_order(phases, k_sign):
+        stream.add(b)
+    return stream.differences()

@@ -16,9 +16,10 @@ import numpy as np
 from analysis.blocks import (
     BlockPhase,
     Differences,
+    UnitStream,
     fit_blocks,
+    measurement_order,
     reduce_scan,
-    unit_differences,
 )
 from analysis.ellipse import DEFAULT_METHOD, Method
 from analysis.gvalue import (
@@ -143,29 +144,71 @@ class Measurement:
     problems: list[str]
 
 
-def reduce_measurement(blocks: list[BlockPhase], pattern: str, model: CampaignModel) -> Measurement:
-    """Far-minus-close per k_eff direction (analysis.blocks.unit_differences, units of
-    ``pattern``), then G (analysis.gvalue.extract_g). O(len(blocks)) besides the model."""
-    problems = []
-    diffs = []
-    detunings = {b.detuning_hz for b in blocks}
-    for k in sorted({b.k_sign for b in blocks if b.kind == "measure"}, reverse=True):
-        comp = {nu: model.compensation_rad(k, nu) for nu in detunings}
-        d = unit_differences(blocks, pattern, k, comp)
-        if d is None or d.d_rad.size < 2:
-            problems.append(f"k {k:+d}: fewer than 2 complete {pattern} units: no Phi_r^FC")
-            continue
-        diffs.append(d)
-    g = None
-    if diffs:
-        g = extract_g(
-            model,
-            {
-                d.k_sign: (d.mean_rad, d.std_err_rad, d.detuning_close_hz, d.detuning_far_hz)
-                for d in diffs
-            },
+class MeasurementStream:
+    """The measurement reduction fed one block phase at a time (analysis.blocks.UnitStream per
+    k_eff direction): constant work per block, so a running campaign's G after every block
+    costs the same at block 10 and at block 30 000; ``reduce_measurement`` (offline) is this
+    stream fed the whole log, so live and offline agree by construction."""
+
+    def __init__(self, pattern: str, model: CampaignModel) -> None:
+        self.pattern = pattern
+        self.model = model
+        self.streams: dict[int, UnitStream] = {}
+        self._compensation: dict[tuple[int, float], float] = {}
+
+    def add(self, b: BlockPhase) -> None:
+        if b.kind != "measure":
+            return
+        stream = self.streams.get(b.k_sign)
+        if stream is None:
+            stream = self.streams[b.k_sign] = UnitStream(
+                self.pattern, b.k_sign, lambda nu, k=b.k_sign: self._compensation_rad(k, nu)
+            )
+        stream.add(b)
+
+    def _compensation_rad(self, k_sign: int, nu_hz: float) -> float:
+        key = (k_sign, nu_hz)
+        if key not in self._compensation:
+            self._compensation[key] = self.model.compensation_rad(k_sign, nu_hz)
+        return self._compensation[key]
+
+    def _complete(self) -> list[UnitStream]:
+        """Directions with at least 2 units, +1 first."""
+        return [
+            self.streams[k]
+            for k in sorted(self.streams, reverse=True)
+            if self.streams[k].n_units >= 2
+        ]
+
+    @property
+    def g(self) -> GResult | None:
+        """G (analysis.gvalue.extract_g) from the directions with at least 2 units."""
+        ready = self._complete()
+        if not ready:
+            return None
+        return extract_g(
+            self.model,
+            {s.k_sign: (s.mean_rad, s.std_err_rad, *s.detunings_hz) for s in ready},
         )
-    return Measurement(diffs, g, problems)
+
+    def result(self) -> Measurement:
+        diffs = [d for s in self._complete() if (d := s.differences()) is not None]
+        problems = [
+            f"k {k:+d}: fewer than 2 complete {self.pattern} units: no Phi_r^FC"
+            for k in sorted(self.streams, reverse=True)
+            if self.streams[k].n_units < 2
+        ]
+        return Measurement(diffs, self.g, problems)
+
+
+def reduce_measurement(blocks: list[BlockPhase], pattern: str, model: CampaignModel) -> Measurement:
+    """Far-minus-close per k_eff direction (units of ``pattern``), then G: a MeasurementStream
+    fed the measurement blocks in block order. O(len(blocks)) besides the model."""
+    stream = MeasurementStream(pattern, model)
+    for k in sorted({b.k_sign for b in blocks if b.kind == "measure"}, reverse=True):
+        for b in measurement_order(blocks, k):
+            stream.add(b)
+    return stream.result()
 
 
 def analyze(

@@ -17,7 +17,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from analysis.blocks import BlockPhase, fit_block, reduce_scan
-from analysis.campaign import reduce_measurement
+from analysis.campaign import MeasurementStream
 from analysis.gvalue import AnalysisSettings, CampaignModel, GResult
 from analysis.model.cache import ModelCache
 from analysis.predict import POSITIONS, ModelPredictor
@@ -60,7 +60,7 @@ class LiveCampaignAnalysis:
         self.predictor = predictor
         self.pattern = pattern
         self.k_signs = k_signs
-        self.blocks: list[BlockPhase] = []
+        self.measurement = MeasurementStream(pattern, self.model)
         self.scan_points: list[BlockPhase] = []
         self._g: GResult | None = None
 
@@ -93,8 +93,9 @@ class LiveCampaignAnalysis:
 
     def add_block(self, index: int, position: str, data: BlockShots) -> list[str]:
         phases = _fit(index, "measure", position, data)
-        self.blocks += phases
-        self._g = reduce_measurement(self.blocks, self.pattern, self.model).g
+        for b in phases:
+            self.measurement.add(b)
+        self._g = self.measurement.g
         return [f"block {index} k {b.k_sign:+d}: {b.flag}" for b in phases if not b.ok]
 
 
