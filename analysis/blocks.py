@@ -210,6 +210,7 @@ class UnitStream:
         self.t_s: list[float] = []
         self.d_rad: list[float] = []
         self.detunings_hz = (float("nan"), float("nan"))  # close, far of the last unit
+        self.last_phase_rad = float("nan")  # mean ellipse phase of its blocks (drift servo)
         self._mean = self._m2 = 0.0
 
     def add(self, b: BlockPhase) -> None:
@@ -227,6 +228,7 @@ class UnitStream:
         self.t_s.append(float(np.mean([b.t_mid_s for b in unit])))
         self.d_rad.append(d)
         self.detunings_hz = (close[0].detuning_hz, far[0].detuning_hz)
+        self.last_phase_rad = float(np.mean([b.fit.phi_rad for b in unit if b.fit]))
         delta = d - self._mean
         self._mean += delta / len(self.d_rad)
         self._m2 += delta * (d - self._mean)

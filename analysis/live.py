@@ -98,6 +98,11 @@ class LiveCampaignAnalysis:
         self._g = self.measurement.g
         return [f"block {index} k {b.k_sign:+d}: {b.flag}" for b in phases if not b.ok]
 
+    def unit_phase_rad(self, k_sign: int) -> tuple[int, float]:
+        """(complete usable units of ``k_sign``, mean ellipse phase of the last one's blocks)."""
+        stream = self.measurement.streams.get(k_sign)
+        return (0, float("nan")) if stream is None else (stream.n_units, stream.last_phase_rad)
+
 
 def _fit(index: int, kind: str, position: str, data: BlockShots) -> list[BlockPhase]:
     return fit_block(

@@ -55,6 +55,10 @@ class ModelPredictor:
         """Single-particle Delta nu_0 (nominal cloud centres), the scan's centre."""
         return self.model(k_sign).delta_nu0_hz(_position(position))
 
+    def compensation_rad_per_hz(self, k_sign: int) -> float:
+        """dPhi/dDelta nu of the gradient compensation (exactly linear; kinematics only)."""
+        return float(self.model(k_sign).compensation_per_hz_rad())
+
     def phi_b_rad(self, coils: CoilSettings, k_sign: int) -> float:
         """Phi_B of the coil settings (geometry from the config), upper minus lower cloud mean."""
         key = (coils, k_sign)

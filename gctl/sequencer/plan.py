@@ -37,6 +37,15 @@ class ScanPlan(Strict):
         return v
 
 
+class DriftServoPlan(Strict):
+    """Keep the measurement blocks' ellipse phase near pi/2 as the phase drifts
+    (gctl.sequencer.drift): after each complete unit of the pattern, a phase more than
+    ``threshold_rad`` from pi/2 shifts the detuning of both positions to bring it back."""
+
+    enabled: bool = True
+    threshold_rad: float = Field(0.2, gt=0, le=1.0, description="tolerated |Phi - pi/2|")
+
+
 class MeasurementPlan(Strict):
     """Blocks alternating the mass in ``pattern`` (repeated), magnetic pulse on by default."""
 
@@ -49,6 +58,7 @@ class MeasurementPlan(Strict):
     detuning_offset_rel: float = Field(
         0.0, ge=-0.05, le=0.05, description="run at (1 + x) Delta nu_0 (paper: 0.1-1 %)"
     )
+    drift_servo: DriftServoPlan = DriftServoPlan()
 
     @field_validator("pattern")
     @classmethod

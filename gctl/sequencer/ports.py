@@ -67,6 +67,10 @@ class Predictor(Protocol):
         """Gradiometer magnetic phase Phi_B (rad) of the coil settings, cloud mean."""
         ...
 
+    def compensation_rad_per_hz(self, k_sign: int) -> float:
+        """dPhi/dDelta nu (rad/Hz) of the gradient compensation, the drift servo's gain."""
+        ...
+
 
 class RunningG(Protocol):
     """The running G estimate (statistical uncertainty only)."""
@@ -98,6 +102,11 @@ class LiveAnalysis(Protocol):
 
     def add_block(self, index: int, position: str, data: BlockData) -> Sequence[str]:
         """Fit measurement block ``index``, update ``g``; returns why phases are unusable."""
+        ...
+
+    def unit_phase_rad(self, k_sign: int) -> tuple[int, float]:
+        """(complete usable units of direction ``k_sign`` so far, the mean ellipse phase of the
+        last one's blocks; NaN before the first) for the drift servo."""
         ...
 
     @property

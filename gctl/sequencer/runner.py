@@ -43,6 +43,7 @@ from gctl.protocol.messages import (
 from gctl.recorder import Recorder
 from gctl.sequencer import schedule
 from gctl.sequencer.commands import DeviceCommands
+from gctl.sequencer.drift import DriftServo
 from gctl.sequencer.pauses import FaultError, PauseControl, StoppedError
 from gctl.sequencer.plan import CampaignPlan
 from gctl.sequencer.ports import Ports, Reply, Rig, RunningG
@@ -116,6 +117,7 @@ class Sequencer:
         self._next_shot = max(time.time_ns() // 1000, self._logged.last_shot_id + 1)
         self._n_shots = resume_from.n_shots if resume_from else 0
         self.blocks = schedule.scan_blocks(plan) + schedule.measurement_blocks(plan)
+        self.servo = DriftServo(plan.measurement.drift_servo)
 
     @property
     def n_shots(self) -> int:
@@ -200,6 +202,7 @@ class Sequencer:
                 fit = outcome.scans.get(spec.position)
                 dnu0 = fit.delta_nu0_hz if fit else self.predictor.delta_nu0_hz(spec.position)
                 detuning = dnu0 * (1.0 + self.plan.measurement.detuning_offset_rel)
+                detuning += self.servo.offset_hz
             data = self._run_block(index, spec, detuning)
             if data is None:
                 return  # stopped inside the block
@@ -213,6 +216,11 @@ class Sequencer:
                 continue
             for flag in self.live.add_block(index, spec.position, data):
                 self._event("info", f"live estimate: {flag}")
+            k = self.plan.measurement.k_sign
+            slope = self.predictor.compensation_rad_per_hz(k)
+            step = self.servo.update(*self.live.unit_phase_rad(k), slope)
+            if step is not None:
+                self._event("info", step)
             g = outcome.live_estimate = self.live.g
             if g is not None:
                 self.progress(0, f"G/G0={g.G_m3_kg_s2 / g.G0_m3_kg_s2:.6f}")

@@ -125,6 +125,9 @@ class FixedPredictor:
     def phi_b_rad(self, coils: CoilSettings, k_sign: int) -> float:
         return self.phi_b
 
+    def compensation_rad_per_hz(self, k_sign: int) -> float:
+        return -1.9e-8 * k_sign
+
 
 @dataclass
 class RecordingLive:
@@ -165,3 +168,6 @@ class RecordingLive:
     def add_block(self, index: int, position: str, data: Any) -> list[str]:
         self.blocks.append((index, position, data.p_upper.size))
         return []
+
+    def unit_phase_rad(self, k_sign: int) -> tuple[int, float]:
+        return 0, float("nan")  # no phases: the drift servo never acts
