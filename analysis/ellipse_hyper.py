@@ -42,7 +42,7 @@ from analysis.ellipse import (
     _residuals_jacobians,
 )
 
-BATCH_POINTS = 100_000  # points fitted at once: bounds the (points x 64) closest-point scan
+BATCH_POINTS = 25_000  # points fitted at once: bounds the (points x 6 x 6) temporaries
 _E13 = np.array([1.0, 0.0, 1.0, 0.0, 0.0, 0.0])
 
 

@@ -290,7 +290,16 @@ def scan(mm: mmap.mmap, result: ScanResult) -> Iterator[list[Message]]:
         else:
             if messages:
                 yield messages
+        _release(mm, pos, end)
         pos = end
+
+
+def _release(mm: mmap.mmap, start: int, end: int) -> None:
+    """Drop the pages of [start, end) from the process (read once; the page cache keeps them):
+    without it a whole 300 MB log would count in the reader's resident memory."""
+    first = start - start % mmap.PAGESIZE
+    if end - first >= mmap.PAGESIZE:
+        mm.madvise(mmap.MADV_DONTNEED, first, (end - first) // mmap.PAGESIZE * mmap.PAGESIZE)
 
 
 def _index_ok(mm: mmap.mmap, pos: int, length: int) -> bool:
