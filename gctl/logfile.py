@@ -104,6 +104,12 @@ class CampaignLog:
                 f"up to the last complete chunk ({self.truncation_message})"
             )
         lines.extend(d.line() for d in self.damage)
+        orphans = int(np.count_nonzero(self.shots["block"] < 0)) if self.damage else 0
+        if orphans:
+            lines.append(
+                f"DAMAGED: {orphans} readable shots belong to blocks whose Block record was "
+                "lost: not analysed"
+            )
         lines.extend(f"event {e.kind}: {e.message}" for e in self.events)
         return lines
 
