@@ -5,6 +5,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from gctl.protocol.messages import ShotResult
+
 
 def children(pid: int) -> list[int]:
     """PIDs of the direct children of ``pid`` (from /proc)."""
@@ -37,3 +39,24 @@ shots_per_point = {shots_per_point}
 [measurement]
 shots_per_block = 100
 {total}"""
+
+
+def example_shot(shot_id: int) -> ShotResult:
+    """A valid shot whose timestamp (and outputs) follow from its id."""
+    return ShotResult(
+        shot_id=shot_id,
+        timestamp_s=1.7e9 + shot_id,
+        p_upper=0.5 + 1e-3 * (shot_id % 7),
+        p_lower=0.4,
+        n_atoms_upper=1e6,
+        n_atoms_lower=1e6,
+        mass_position="close" if shot_id % 2 else "far",
+        detuning_hz=1.0e8,
+        k_sign=1 if shot_id % 3 else -1,
+        T_s=0.22,
+        bias_current_a=0.0099,
+        short_current_a=0.019,
+        pulse_start_after_pi_s=0.0,
+        pulse_duration_s=0.004,
+        pulse_enabled=True,
+    )

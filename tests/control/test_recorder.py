@@ -13,31 +13,12 @@ from pathlib import Path
 import pytest
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from proc_utils import example_shot
 
 from gctl import records
 from gctl.logfile import SHOT_COLUMNS, read_log
-from gctl.protocol.messages import RamanSettings, ShotResult
+from gctl.protocol.messages import RamanSettings
 from gctl.recorder import Recorder
-
-
-def shot(i: int) -> ShotResult:
-    return ShotResult(
-        shot_id=i,
-        timestamp_s=1.7e9 + i,
-        p_upper=0.5 + 1e-3 * (i % 7),
-        p_lower=0.4,
-        n_atoms_upper=1e6,
-        n_atoms_lower=1e6,
-        mass_position="close" if i % 2 else "far",
-        detuning_hz=1.0e8,
-        k_sign=1 if i % 3 else -1,
-        T_s=0.22,
-        bias_current_a=0.0099,
-        short_current_a=0.019,
-        pulse_start_after_pi_s=0.0,
-        pulse_duration_s=0.004,
-        pulse_enabled=True,
-    )
 
 
 def write_example(path: Path, n: int) -> None:
@@ -74,7 +55,11 @@ def write_example(path: Path, n: int) -> None:
         )
         rec.write(records.BLOCKS, block)
         for i in range(n):
-            rec.write(records.SHOTS, shot(i), publish_time_ns=int(shot(i).timestamp_s * 1e9))
+            rec.write(
+                records.SHOTS,
+                example_shot(i),
+                publish_time_ns=int(example_shot(i).timestamp_s * 1e9),
+            )
         rec.write(records.EVENTS, records.Event(kind="info", message="done", t_unix_s=2.0))
         rec.write(
             records.RUN_STOP,
@@ -129,13 +114,13 @@ WRITER = textwrap.dedent(
     """
     import sys, time
     sys.path.insert(0, {tests!r})
-    from test_recorder import shot
+    from proc_utils import example_shot
     from gctl import records
     from gctl.recorder import Recorder
     rec = Recorder({path!r}, flush_interval_s=0.05)
     i = 0
     while True:
-        rec.write(records.SHOTS, shot(i))
+        rec.write(records.SHOTS, example_shot(i))
         i += 1
         if i == 2000:
             print("written", flush=True)
@@ -147,7 +132,7 @@ WRITER = textwrap.dedent(
 
 def test_killed_writer_is_recovered(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
-    script = WRITER.format(tests=str(Path(__file__).parent), path=str(path))
+    script = WRITER.format(tests=str(Path(__file__).parents[1]), path=str(path))
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None

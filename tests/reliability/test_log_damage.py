@@ -13,34 +13,14 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_utils import example_shot
 
 from gctl import logscan, records
 from gctl.logfile import CampaignLog, LogError, read_log
-from gctl.protocol.messages import ShotResult
 from gctl.recorder import Recorder
 
 N_SHOTS = 240
 FIRST_ID = 1_000
-
-
-def _shot(i: int) -> ShotResult:
-    return ShotResult(
-        shot_id=FIRST_ID + i,
-        timestamp_s=1.7e9 + 1.5 * i,
-        p_upper=0.5 + 0.25 * np.cos(i),
-        p_lower=0.5 + 0.25 * np.sin(i),
-        n_atoms_upper=1e6,
-        n_atoms_lower=1e6,
-        mass_position="close" if i % 2 else "far",
-        detuning_hz=-1.9e7,
-        k_sign=1,
-        T_s=0.22,
-        bias_current_a=0.0099,
-        short_current_a=0.019,
-        pulse_start_after_pi_s=0.0,
-        pulse_duration_s=0.004,
-        pulse_enabled=True,
-    )
 
 
 @pytest.fixture(scope="module")
@@ -62,7 +42,7 @@ def whole(tmp_path_factory: pytest.TempPathFactory) -> Path:
                     n_shots=40,
                 )
                 rec.write(records.BLOCKS, block)
-            rec.write(records.SHOTS, _shot(i))
+            rec.write(records.SHOTS, example_shot(FIRST_ID + i))
     return path
 
 
