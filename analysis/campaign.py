@@ -8,6 +8,7 @@ simulator and against real drivers.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import partial
 from pathlib import Path
 
 import allantools
@@ -161,9 +162,8 @@ class MeasurementStream:
             return
         stream = self.streams.get(b.k_sign)
         if stream is None:
-            stream = self.streams[b.k_sign] = UnitStream(
-                self.pattern, b.k_sign, lambda nu, k=b.k_sign: self._compensation_rad(k, nu)
-            )
+            compensation = partial(self._compensation_rad, b.k_sign)
+            stream = self.streams[b.k_sign] = UnitStream(self.pattern, b.k_sign, compensation)
         stream.add(b)
 
     def _compensation_rad(self, k_sign: int, nu_hz: float) -> float:

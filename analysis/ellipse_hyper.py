@@ -54,7 +54,7 @@ def _v0(u: Array, v: Array) -> Array:
     """V0[xi] per point, shape (P, 6, 6): the covariance of xi for unit noise on u and v."""
     out = np.zeros((u.size, 6, 6))
     uu, uv, vv = u * u, u * v, v * v
-    for (i, j), value in {
+    entries: dict[tuple[int, int], Array | float] = {
         (0, 0): uu,
         (0, 1): uv,
         (0, 3): u,
@@ -66,8 +66,9 @@ def _v0(u: Array, v: Array) -> Array:
         (2, 4): v,
         (3, 3): 1.0,
         (4, 4): 1.0,
-    }.items():
-        out[:, i, j] = out[:, j, i] = 4.0 * value
+    }
+    for (i, j), value in entries.items():
+        out[:, i, j] = out[:, j, i] = 4.0 * np.asarray(value)
     return out
 
 

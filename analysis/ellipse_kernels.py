@@ -18,7 +18,7 @@ GRID = 64
 
 
 @njit(cache=True, nogil=True)
-def closest_angles(u, v, b_x, b_y, phi, n_newton, out):  # type: ignore[no-untyped-def]
+def closest_angles(u, v, b_x, b_y, phi, n_newton, out):
     """out[i] = t_i for point (u[i], v[i]) and ellipse (b_x[i], b_y[i], phi[i])."""
     step = 2.0 * math.pi / GRID
     cos_g = np.cos(np.arange(GRID) * step)
