@@ -17,9 +17,11 @@ from analysis.model.fieldmap import FieldMap
 from analysis.model.trajectories import Atoms, Quadrature, Timing, arm_positions
 
 Array = NDArray[np.float64]
+# Reordered and fused sums only: no "nnan"/"ninf", the kernel signals atoms outside the map by NaN
+FAST = {"reassoc", "contract", "arcp"}
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-untyped-def]
     """sum_n a_n r^(2n) P_n,s(u): Horner in the local coordinate u of segment s."""
     n_seg = coef.shape[1]
@@ -39,8 +41,11 @@ def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-unty
     return total
 
 
-@njit(cache=True, nogil=True)
+@njit(cache=True, nogil=True, fastmath=FAST)
 def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_terms, a_n, out):  # type: ignore[no-untyped-def]
+    """out_i = sum_j w_j [U(x_a) - U(x_b)] at node t_j of atom i: both arms share x, y (so r^2
+    and its powers), each arm's U by ``_potential``; fastmath lets the compiler reorder the
+    sums (a few ulps, far below the 1e-9 rad the tests require against the exact sum)."""
     for i in range(z0.shape[0]):
         acc = 0.0
         for j in range(t.shape[0]):
