@@ -21,8 +21,10 @@ import sys
 import tempfile
 import threading
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import psutil
 
 from gctl import records
@@ -88,11 +90,46 @@ def decode_baseline(path: Path) -> tuple[float, float, int]:
     return fast, ref, n
 
 
+@dataclass(frozen=True)
+class SyntheticBlock:
+    """The shots of one block, as the runner hands them to the live analysis."""
+
+    detuning_hz: float
+    k_sign: np.ndarray
+    timestamp_s: np.ndarray
+    p_upper: np.ndarray
+    p_lower: np.ndarray
+
+
+def live_cost(n_blocks: int) -> tuple[float, float]:
+    """Median ms per LiveCampaignAnalysis.add_block (fit + running G) over blocks 10-110 and
+    over the last 100 of ``n_blocks`` synthetic 100-shot blocks: constant work per block."""
+    from analysis.ellipse import simulate_ellipse
+    from gctl.config import load_apparatus
+    from gctl.sequencer.plan import load_plan
+    from gctl.wiring import analysis_ports
+
+    plan, _ = load_plan(None)
+    live = analysis_ports(plan, load_apparatus(None, None, [])).live
+    live.warm()
+    rng = np.random.default_rng(0)
+    times = []
+    for i in range(n_blocks):
+        x, y = simulate_ellipse(np.pi / 2, 100, 7e-4, rng, 0.225)
+        position = "far" if i % 4 in (0, 3) else "close"
+        data = SyntheticBlock(0.0, np.ones(100, np.int8), 1.5 * np.arange(100.0), y, x)
+        t0 = time.perf_counter()
+        live.add_block(i, position, data)
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times[10:110])), 1e3 * float(np.median(times[-100:]))
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--shots", type=int, default=3_000_000, help="measurement shots")
     parser.add_argument("--out", type=Path, help="directory for the log (default: a temp dir)")
     parser.add_argument("--log", type=Path, help="analyze this log instead of recording one")
+    parser.add_argument("--live-blocks", type=int, default=5000, help="blocks fed to the live G")
     args = parser.parse_args()
     out_dir = args.out or Path(tempfile.mkdtemp(prefix="gctl-paper-scale-"))
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -148,6 +185,11 @@ def main() -> None:
     )
     flagged = sum(1 for b in res["blocks"] if b["flag"])
     print(f"blocks: {len(res['blocks'])} fitted, {flagged} flagged; problems: {res['problems']}")
+    early, late = live_cost(args.live_blocks)
+    print(
+        f"live G per block: {early:.2f} ms at blocks 10-110, {late:.2f} ms at the last 100 of "
+        f"{args.live_blocks} (main: 9.7 ms per block at 1000 blocks, growing with the blocks)"
+    )
     fast, ref, n_dec = decode_baseline(log_path)
     print(
         f"decode {n_dec} shots: Arrow {fast:.1f} s, reference (main's decoder) {ref:.1f} s, "
