@@ -74,19 +74,27 @@ def run_tree(argv: list[str]) -> tuple[subprocess.CompletedProcess[str], float, 
 
 
 def decode_baseline(path: Path) -> tuple[float, float, int]:
-    """(Arrow decoder s, reference decoder s, shots) over the same payloads, 50 000 at a time."""
-    payloads = [
-        m[4] for ch in LogReader(path).chunks() for topic, m in ch if topic == records.SHOTS
-    ]
+    """(Arrow decoder s, reference decoder s, shots) over the same payloads, 50 000 at a time
+    as the log is read (bounded memory)."""
     fast = ref = 0.0
     n = 0
-    for lo in range(0, len(payloads), 50_000):
-        batch = payloads[lo : lo + 50_000]
+    batch: list[bytes] = []
+
+    def decode() -> None:
+        nonlocal fast, ref, n
         t0 = time.perf_counter()
         decode_shots(batch)
         t1 = time.perf_counter()
         reference_columns(batch)
         fast, ref, n = fast + t1 - t0, ref + time.perf_counter() - t1, n + len(batch)
+        batch.clear()
+
+    for chunk in LogReader(path).chunks():
+        batch += [m[4] for topic, m in chunk if topic == records.SHOTS]
+        if len(batch) >= 50_000:
+            decode()
+    if batch:
+        decode()
     return fast, ref, n
 
 
