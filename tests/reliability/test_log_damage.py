@@ -6,6 +6,7 @@ byte of the file."""
 
 from __future__ import annotations
 
+import json
 import random
 import subprocess
 import sys
@@ -17,6 +18,7 @@ from proc_utils import example_shot
 
 from gctl import logscan, records
 from gctl.logfile import CampaignLog, LogError, read_log
+from gctl.logrepair import copy_log
 from gctl.recorder import Recorder
 
 N_SHOTS = 240
@@ -163,3 +165,25 @@ def test_commands_on_a_damaged_log(whole: Path, tmp_path: Path) -> None:
     log = read_log(fixed)
     assert not log.damage and not log.truncated
     assert log.n_shots == read_log(path).n_shots < N_SHOTS
+
+
+def test_analyze_of_a_damaged_log_is_loud(tmp_path: Path) -> None:
+    """G is printed with a damage line and exit 3; --accept-damaged: exit 0; --json counts."""
+    compat = Path(__file__).parents[1] / "data" / "logs" / "run-start-v2.mcap"
+    chunked = tmp_path / "chunked.mcap"  # the campaign log again, in 8 kB chunks
+    with Recorder(chunked, flush_interval_s=3600.0, chunk_size=8192) as rec:
+        copy_log(compat, rec)
+    data = bytearray(chunked.read_bytes())
+    offsets = chunk_offsets(bytes(data))
+    data[offsets[len(offsets) // 2] + 9 + 60] ^= 0xFF
+    path = tmp_path / "damaged.mcap"
+    path.write_bytes(bytes(data))
+    argv = [sys.executable, "-m", "gctl", "analyze", str(path), "--model-atoms", "500"]
+    loud = subprocess.run(argv, capture_output=True, text=True)
+    assert loud.returncode == 3, loud.stderr
+    assert "G IS FROM A DAMAGED LOG" in loud.stderr and "G = " in loud.stdout
+    accepted = subprocess.run([*argv, "--accept-damaged", "--json"], capture_output=True, text=True)
+    assert accepted.returncode == 0, accepted.stderr
+    result = json.loads(accepted.stdout)
+    assert result["damaged"] and result["n_shots_lost"] > 0
+    assert result["n_shots"] + result["n_shots_lost"] == read_log(compat).n_shots
