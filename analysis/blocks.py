@@ -7,12 +7,14 @@ Reads only the columns of a campaign log (gctl.logfile.CampaignLog), never the s
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
 
-from analysis.ellipse import EllipseFit, Method, fit_ellipse
+from analysis.ellipse import DEFAULT_METHOD, EllipseFit, Method, fit_ellipse
+from analysis.ellipse_hyper import fit_hyper_groups
 from gctl.logfile import CampaignLog
 from gctl.records import ScanFit
 
@@ -62,24 +64,53 @@ class Differences:
         return float(self.d_rad.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
 
 
-def fit_blocks(log: CampaignLog, method: Method = "direct") -> list[BlockPhase]:
-    """Fit each block (and each k_eff direction within a k-reversal block)."""
+def fit_blocks(log: CampaignLog, method: Method = DEFAULT_METHOD) -> list[BlockPhase]:
+    """Fit each block (and each k_eff direction within a k-reversal block). The shots are
+    grouped by one stable sort (O(N log N), not a scan of all shots per block); "hyper" fits
+    every group in one vectorized pass (analysis.ellipse_hyper)."""
     s = log.shots
+    by_index = {b.index: b for b in log.blocks}
+    in_block = np.flatnonzero(np.isin(s["block"], list(by_index)))
+    k_plus = s["k_sign"][in_block] > 0
+    order = in_block[np.lexsort((~k_plus, s["block"][in_block]))]  # block, then k +1 first
+    keys = np.stack([s["block"][order], s["k_sign"][order]])
+    edges = np.flatnonzero(np.any(keys[:, 1:] != keys[:, :-1], axis=0)) + 1
+    groups = np.split(order, edges) if order.size else []
+    x, y = s["p_lower"][order], s["p_upper"][order]
+    n = np.array([g.size for g in groups], dtype=np.intp)
+    usable = n >= MIN_SHOTS
+    batch: list[EllipseFit] = fit_hyper_groups(x, y, n) if method == "hyper" else []
     out = []
-    for b in log.blocks:
-        sel = s["block"] == b.index
-        out += fit_block(
-            b.index,
-            b.kind,
-            b.position,
-            b.detuning_hz,
-            s["k_sign"][sel],
-            s["timestamp_s"][sel],
-            s["p_upper"][sel],
-            s["p_lower"][sel],
-            method,
-        )
+    for k, g in enumerate(groups):
+        b = by_index[int(s["block"][g[0]])]
+        fit = None
+        if usable[k]:
+            fit = batch[k] if batch else fit_ellipse(s["p_lower"][g], s["p_upper"][g], method)
+        t_mid = float(np.median(s["timestamp_s"][g]))
+        k_sign = int(s["k_sign"][g[0]])
+        out.append(_phase(b.index, b.kind, b.position, b.detuning_hz, k_sign, t_mid, g.size, fit))
     return out
+
+
+def _phase(
+    index: int,
+    kind: str,
+    position: str,
+    detuning_hz: float,
+    k_sign: int,
+    t_mid_s: float,
+    n: int,
+    fit: EllipseFit | None,
+) -> BlockPhase:
+    """The BlockPhase of one fit (None: too few shots), flagged as the reduction needs."""
+    flag = f"only {n} shots (< {MIN_SHOTS})"
+    if fit is not None:
+        flag = ""
+        if not fit.success:
+            flag = f"fit failed: {fit.message}"
+        elif min(fit.phi_rad, np.pi - fit.phi_rad) < EDGE_RAD:
+            flag = f"phase {fit.phi_rad:.3f} rad within {EDGE_RAD} rad of 0 or pi (biased)"
+    return BlockPhase(index, kind, position, detuning_hz, k_sign, t_mid_s, n, fit, flag)
 
 
 def fit_block(
@@ -91,7 +122,7 @@ def fit_block(
     timestamp_s: Array,
     p_upper: Array,
     p_lower: Array,
-    method: Method = "direct",
+    method: Method = DEFAULT_METHOD,
 ) -> list[BlockPhase]:
     """The shots of one block: one BlockPhase per k_eff direction present (+1 first)."""
     out = []
@@ -101,15 +132,10 @@ def fit_block(
         if n == 0:
             continue
         t_mid = float(np.median(timestamp_s[sel]))
-        fit, flag = None, f"only {n} shots (< {MIN_SHOTS})"
+        fit = None
         if n >= MIN_SHOTS:
             fit = fit_ellipse(p_lower[sel], p_upper[sel], method=method, phase_sign=1)
-            flag = ""
-            if not fit.success:
-                flag = f"fit failed: {fit.message}"
-            elif min(fit.phi_rad, np.pi - fit.phi_rad) < EDGE_RAD:
-                flag = f"phase {fit.phi_rad:.3f} rad within {EDGE_RAD} rad of 0 or pi (biased)"
-        out.append(BlockPhase(index, kind, position, detuning_hz, k, t_mid, n, fit, flag))
+        out.append(_phase(index, kind, position, detuning_hz, k, t_mid, n, fit))
     return out
 
 
@@ -166,43 +192,85 @@ def reduce_scan(
     )
 
 
-def unit_differences(
-    phases: list[BlockPhase], pattern: str, k_sign: int, compensation_rad: dict[float, float]
-) -> Differences | None:
-    """Group the measurement blocks of one k_eff direction into consecutive units of
-    ``len(pattern)`` blocks (FCCF: symmetric in time, so a linear drift cancels) and take
-    mean(F) - mean(C) in each, after removing the model compensation phase of each block's
-    detuning (``compensation_rad[detuning_hz]``). Units with a flagged block are dropped."""
-    meas = sorted(
-        (b for b in phases if b.kind == "measure" and b.k_sign == k_sign),
-        key=lambda b: (b.index, b.t_mid_s),
-    )
-    size = len(pattern)
-    t, d = [], []
-    nu_c = nu_f = float("nan")
-    for start in range(0, len(meas) - size + 1, size):
-        unit = meas[start : start + size]
+class UnitStream:
+    """Far-minus-close units of one k_eff direction, fed one measurement block at a time in
+    block order (constant work per block): consecutive groups of ``len(pattern)`` blocks
+    (FCCF: symmetric in time, so a linear drift cancels), each giving mean(F) - mean(C) after
+    removing the model compensation phase of each block's detuning (``compensation_rad(nu)``);
+    a unit with a flagged block is dropped. The mean and its standard error are kept by
+    Welford's update (numerically stable), so the running G costs O(1) per block."""
+
+    def __init__(
+        self, pattern: str, k_sign: int, compensation_rad: Callable[[float], float]
+    ) -> None:
+        self.size = len(pattern)
+        self.k_sign = k_sign
+        self.compensation_rad = compensation_rad
+        self._unit: list[BlockPhase] = []
+        self.t_s: list[float] = []
+        self.d_rad: list[float] = []
+        self.detunings_hz = (float("nan"), float("nan"))  # close, far of the last unit
+        self.last_phase_rad = float("nan")  # mean ellipse phase of its blocks (drift servo)
+        self._mean = self._m2 = 0.0
+
+    def add(self, b: BlockPhase) -> None:
+        self._unit.append(b)
+        if len(self._unit) < self.size:
+            return
+        unit, self._unit = self._unit, []
         if not all(b.ok and b.fit is not None for b in unit):
-            continue
+            return
         far = [b for b in unit if b.position == "far"]
         close = [b for b in unit if b.position == "close"]
         if not far or not close:
-            continue
+            return
+        d = self._corrected(far) - self._corrected(close)
+        self.t_s.append(float(np.mean([b.t_mid_s for b in unit])))
+        self.d_rad.append(d)
+        self.detunings_hz = (close[0].detuning_hz, far[0].detuning_hz)
+        self.last_phase_rad = float(np.mean([b.fit.phi_rad for b in unit if b.fit]))
+        delta = d - self._mean
+        self._mean += delta / len(self.d_rad)
+        self._m2 += delta * (d - self._mean)
 
-        def corrected(bs: list[BlockPhase]) -> float:
-            return float(
-                np.mean(
-                    [
-                        b.fit.phi_rad - compensation_rad[b.detuning_hz]
-                        for b in bs
-                        if b.fit is not None  # every block of a kept unit is fitted
-                    ]
-                )
-            )
+    def _corrected(self, bs: list[BlockPhase]) -> float:
+        phases = [b.fit.phi_rad - self.compensation_rad(b.detuning_hz) for b in bs if b.fit]
+        return float(np.mean(phases))
 
-        d.append(corrected(far) - corrected(close))
-        t.append(float(np.mean([b.t_mid_s for b in unit])))
-        nu_c, nu_f = close[0].detuning_hz, far[0].detuning_hz
-    if not d:
-        return None
-    return Differences(k_sign, np.array(t), np.array(d), size, nu_c, nu_f)
+    @property
+    def n_units(self) -> int:
+        return len(self.d_rad)
+
+    @property
+    def mean_rad(self) -> float:
+        return self._mean
+
+    @property
+    def std_err_rad(self) -> float:
+        """Standard error from the scatter of the units (NaN below 2)."""
+        n = len(self.d_rad)
+        return math.sqrt(self._m2 / (n - 1) / n) if n > 1 else float("nan")
+
+    def differences(self) -> Differences | None:
+        if not self.d_rad:
+            return None
+        nu_c, nu_f = self.detunings_hz
+        return Differences(
+            self.k_sign, np.array(self.t_s), np.array(self.d_rad), self.size, nu_c, nu_f
+        )
+
+
+def measurement_order(phases: list[BlockPhase], k_sign: int) -> list[BlockPhase]:
+    """The measurement blocks of one k_eff direction in block order."""
+    meas = (b for b in phases if b.kind == "measure" and b.k_sign == k_sign)
+    return sorted(meas, key=lambda b: (b.index, b.t_mid_s))
+
+
+def unit_differences(
+    phases: list[BlockPhase], pattern: str, k_sign: int, compensation_rad: dict[float, float]
+) -> Differences | None:
+    """The units (``UnitStream``) of the measurement blocks of one k_eff direction."""
+    stream = UnitStream(pattern, k_sign, compensation_rad.__getitem__)
+    for b in measurement_order(phases, k_sign):
+        stream.add(b)
+    return stream.differences()

@@ -13,32 +13,13 @@ from pathlib import Path
 import pytest
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
+from proc_utils import example_shot
 from pydantic import ValidationError
 
 from gctl import records
-from gctl.logfile import SHOT_COLUMNS, LogError, iter_log, read_log
-from gctl.protocol.messages import Message, RamanSettings, ShotResult
+from gctl.logfile import SHOT_COLUMNS, LogError, LogReader, read_log
+from gctl.protocol.messages import Message, RamanSettings
 from gctl.recorder import Recorder
-
-
-def shot(i: int) -> ShotResult:
-    return ShotResult(
-        shot_id=i,
-        timestamp_s=1.7e9 + i,
-        p_upper=0.5 + 1e-3 * (i % 7),
-        p_lower=0.4,
-        n_atoms_upper=1e6,
-        n_atoms_lower=1e6,
-        mass_position="close" if i % 2 else "far",
-        detuning_hz=1.0e8,
-        k_sign=1 if i % 3 else -1,
-        T_s=0.22,
-        bias_current_a=0.0099,
-        short_current_a=0.019,
-        pulse_start_after_pi_s=0.0,
-        pulse_duration_s=0.004,
-        pulse_enabled=True,
-    )
 
 
 def block(index: int, n_shots: int) -> records.Block:
@@ -79,7 +60,11 @@ def write_example(path: Path, n: int) -> None:
         rec.write(records.device_topic("raman", "ack"), raman)
         rec.write(records.BLOCKS, block(0, n // 2))
         for i in range(n):
-            rec.write(records.SHOTS, shot(i), publish_time_ns=int(shot(i).timestamp_s * 1e9))
+            rec.write(
+                records.SHOTS,
+                example_shot(i),
+                publish_time_ns=int(example_shot(i).timestamp_s * 1e9),
+            )
         rec.write(records.EVENTS, records.Event(kind="info", message="done", t_unix_s=2.0))
         rec.write(
             records.RUN_STOP,
@@ -134,13 +119,13 @@ WRITER = textwrap.dedent(
     """
     import sys, time
     sys.path.insert(0, {tests!r})
-    from test_recorder import shot
+    from proc_utils import example_shot
     from gctl import records
     from gctl.recorder import Recorder
     rec = Recorder({path!r}, flush_interval_s=0.05)
     i = 0
     while True:
-        rec.write(records.SHOTS, shot(i))
+        rec.write(records.SHOTS, example_shot(i))
         i += 1
         if i == 2000:
             print("written", flush=True)
@@ -152,7 +137,7 @@ WRITER = textwrap.dedent(
 
 def test_killed_writer_is_recovered(tmp_path: Path) -> None:
     path = tmp_path / "killed.mcap"
-    script = WRITER.format(tests=str(Path(__file__).parent), path=str(path))
+    script = WRITER.format(tests=str(Path(__file__).parents[1]), path=str(path))
     proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.PIPE, text=True)
     try:
         assert proc.stdout is not None
@@ -206,7 +191,7 @@ def test_readings_read_back_generically(tmp_path: Path) -> None:
         rec.write(tilt, Tilt(tilt_x_rad=1e-6, axis_ok=True))
         rec.write(records.BLOCKS, block(3, 3))
         for i in range(3):
-            rec.write(records.SHOTS, shot(i))
+            rec.write(records.SHOTS, example_shot(i))
             rec.write(tilt, Tilt(tilt_x_rad=2e-6 * (i + 1), axis_ok=False))
     readings = read_log(path).readings["tiltmeter"]
     assert set(readings) == {"tilt_x_rad", "axis_ok", "t_unix_s", "block", "after_shot_id"}
@@ -217,7 +202,7 @@ def test_readings_read_back_generically(tmp_path: Path) -> None:
     assert abs(readings["t_unix_s"][0] - time.time()) < 60
     bad = path.with_name("bad.mcap")
     with Recorder(bad) as rec:
-        rec.write(records.SHOTS, shot(0))
+        rec.write(records.SHOTS, example_shot(0))
         rec.write_json(tilt, Tilt, b"[1, 2]")
     with pytest.raises(LogError, match="/tiltmeter/reading message is not a JSON object"):
         read_log(bad)
@@ -229,8 +214,10 @@ def test_old_run_start_records_are_read(tmp_path: Path) -> None:
     path = tmp_path / "now.mcap"
     write_example(path, 4)
     old = path.with_name("v2.mcap")
-    with path.open("rb") as f, Recorder(old) as rec:
-        for topic, data, log_time, publish_time in iter_log(f):
+    with Recorder(old) as rec:
+        for topic, (_channel, _seq, log_time, publish_time, data) in (
+            message for chunk in LogReader(path).chunks() for message in chunk
+        ):
             if topic == records.RUN_START:
                 record = json.loads(data)
                 del record["devices"]
