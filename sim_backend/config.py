@@ -117,6 +117,62 @@ class Limits(Section):
     coils: CoilLimits = CoilLimits()
 
 
+class FullEngine(Section):
+    """The full-physics phase engine (``engine = "full"``, sim_backend.full): numerically
+    integrated trajectories in the full field, finite pulses, optics, a drawn real apparatus.
+    Each effect beyond the analysis model has a switch (all off: the model's physics, the
+    agreement check; ``gctl backend fidelity`` switches them one at a time)."""
+
+    n_atoms: int = Field(10_000, ge=2, le=1_000_000, description="atoms per cloud, nominal")
+    n_atoms_jacobian: int = Field(
+        1000, ge=2, le=1_000_000, description="atoms per cloud of the jitter Jacobian stencil"
+    )
+    nodes_per_half: int = Field(
+        16, ge=4, le=128, description="Gauss-Legendre collocation nodes per interferometer half"
+    )
+    picard_iterations: int = Field(
+        3, ge=1, le=20, description="trajectory fixed-point passes (converged by 3)"
+    )
+    rotation: bool = Field(True, description="Earth's rotation: Coriolis and centrifugal")
+    latitude_deg: float = Field(43.78, ge=-90, le=90, description="default: Florence")
+    azimuth_deg: float = Field(
+        0.0, ge=-360, le=360, description="azimuth of the apparatus x axis, east of north"
+    )
+    gradient_tensor: bool = Field(
+        True, description="full trace-free Earth gradient tensor (off: vertical term only)"
+    )
+    source_pull: bool = Field(True, description="the source mass deflects the trajectories")
+    finite_pulses: bool = Field(True, description="two-level Rabi pulses (off: point pulses)")
+    pi2_duration_s: float = Field(10e-6, gt=0, le=1e-3, description="pi/2 pulse length")
+    pi_duration_s: float = Field(20e-6, gt=0, le=2e-3, description="pi pulse length")
+    beam_waist_m: float = Field(
+        0.02, gt=1e-3, le=1.0, description="1/e^2 intensity radius of the Raman beam"
+    )
+    wavefront: bool = Field(True, description="Raman wavefront curvature")
+    wavefront_radius_m: float = Field(
+        1000.0, description="curvature radius R: phase k r^2 / (2 R) added per pulse"
+    )
+    apertures: bool = Field(True, description="tube wall and finite detection region")
+    tube_radius_m: float = Field(
+        0.025, gt=0.005, le=0.1, description="vacuum-tube inner radius (inside the short coil)"
+    )
+    detection_radius_m: float = Field(
+        0.02, gt=0, le=0.1, description="atoms detected within this radius of the axis"
+    )
+    detection_delay_s: float = Field(
+        0.01, ge=0, le=0.2, description="detection this long after the last pulse"
+    )
+    real_apparatus: bool = Field(
+        True, description="draw the built apparatus (tolerances) from the truth seed"
+    )
+    field_radial_nodes: int = Field(10, ge=2, le=200, description="source quadrature, radius")
+    field_azimuth_nodes: int = Field(32, ge=4, le=1000, description="source quadrature, angle")
+    map_degree_xy: int = Field(9, ge=2, le=30, description="gravity map degree in x and y")
+    map_degree_z: int = Field(11, ge=2, le=30, description="gravity map degree per segment")
+    map_segment_m: float = Field(0.05, gt=0.005, le=1.0, description="gravity map segments")
+    coil_panel_m: float = Field(0.01, gt=1e-4, le=1.0, description="winding quadrature panel")
+
+
 class SimulatorConfig(Section):
     detection: Detection = Detection()
     phases: Phases = Phases()
@@ -124,6 +180,10 @@ class SimulatorConfig(Section):
     drift: Drift = Drift()
     clock: Clock = Clock()
     table: Table = Table()
+    engine: Literal["model", "full"] = Field(
+        "model", description="phase engine: the analysis model, or the independent full physics"
+    )
+    full: FullEngine = FullEngine()
     quantization: Quantization = Quantization()
     limits: Limits = Limits()
     initial_position: str = Field("far", description="source-mass position at start")

@@ -223,6 +223,32 @@ class Numerics(Strict):
     )
 
 
+class Tolerances(Strict):
+    """Standard uncertainties of the built apparatus about its nominal config: what a real
+    source mass, coil and tube differ by. The full-physics simulated rig draws one real
+    apparatus from them (Gaussian, from the truth seed); the G budget propagates the same
+    numbers. Every element copy (disk, ring) is drawn independently."""
+
+    element_position_m: NonNegative = Field(
+        10e-6, le=0.01, description="x, y and z of each element copy (metrology of the stacks)"
+    )
+    element_radius_m: NonNegative = Field(5e-6, le=0.01, description="radii of each copy")
+    element_height_m: NonNegative = Field(5e-6, le=0.01, description="height of each copy")
+    density_spread_rel: NonNegative = Field(
+        1e-4, le=0.05, description="copy-to-copy density spread (sintered W: 1e-4 to 1e-3)"
+    )
+    density_gradient_rel_m: NonNegative = Field(
+        1e-3, le=1.0, description="linear density gradient inside a copy, each axis, 1/m"
+    )
+    coil_offset_m: NonNegative = Field(
+        0.5e-3, le=0.05, description="short-coil centre, each axis, from its nominal place"
+    )
+    coil_tilt_rad: NonNegative = Field(1e-3, le=0.1, description="short-coil axis, each axis")
+    apparatus_tilt_rad: NonNegative = Field(
+        20e-6, le=0.01, description="tube axis (and k_eff) from the vertical, each axis"
+    )
+
+
 class ApparatusConfig(Strict):
     """The whole apparatus: what the model needs to compute phases."""
 
@@ -235,6 +261,7 @@ class ApparatusConfig(Strict):
     clouds: Clouds = Clouds()
     coils: Coils
     numerics: Numerics = Numerics()
+    tolerances: Tolerances = Tolerances()
 
     @property
     def k_eff_rad_m(self) -> float:

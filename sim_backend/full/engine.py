@@ -1,0 +1,296 @@
+"""The full-physics engine: per-atom phases of one apparatus, and a cloud's summed fringe.
+
+``FullPhysics(cfg, full, built)`` builds, on first use, the gravity map of the (built) source
+mass at each position (gravity.py columns -> fieldmap.py), the coil maps (coils.py) and the
+Earth's field (earth.py), and runs the compiled arm integration (paths.py). A state's per-atom
+point phase is the sum of three cached passes, so that a change of detuning or of the coils
+does not integrate the source mass again:
+
+    position pass (k, position):   everything at dk = 0 (source mass, Earth, rotation, optics)
+    compensation (k, detuning):    Earth-only paths with dk minus the same at dk = 0
+    magnetic (k, coils):           phi_B on Earth-only paths
+
+The compensation pass leaves out the coupling of dk with the source mass: dk moves the arms by
+hbar dk T / m ~ 1e-9 m, whose source-mass phase is below 1e-12 rad.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gctl.config.schema import ApparatusConfig, Clouds, Coils, Solenoid
+from sim_backend.config import FullEngine
+from sim_backend.full import paths
+from sim_backend.full.bodies import built, expand
+from sim_backend.full.coils import CoilMap
+from sim_backend.full.collocation import Collocation
+from sim_backend.full.earth import EarthField, earth_field, rotation
+from sim_backend.full.fieldmap import FieldMap3D
+from sim_backend.full.gravity import cylinder_columns, potential
+from sim_backend.full.pulses import Fringe, atom_fringes, cloud_fringe
+from sim_backend.full.truth import BuiltApparatus
+
+Array = NDArray[np.float64]
+Cloud = Literal["upper", "lower"]
+GAUSS_T = 1e-4
+_NO_MAP = np.zeros((1, 1, 1, 1))
+_NO_COIL = (np.zeros((2, 1, 1, 1)), np.zeros(15))
+_MAG_NODES = 8  # Gauss-Legendre nodes per interval of the second half (window edges)
+
+
+@dataclass(frozen=True)
+class Launch:
+    """Atoms at the first pulse, apparatus frame: positions and velocities, shape (N, 3)."""
+
+    x_m: Array
+    v_m_s: Array
+
+    def __len__(self) -> int:
+        return int(self.x_m.shape[0])
+
+
+def antithetic_normals(rng: np.random.Generator, n: int) -> Array:
+    """(6, n) standard normals as pairs [h, -h] (n even): odd moments vanish exactly."""
+    h = rng.standard_normal((6, n // 2))
+    return np.concatenate([h, -h], axis=1)
+
+
+def launch(cfg: ApparatusConfig, cloud: Cloud, xi: Array, clouds: Clouds | None = None) -> Launch:
+    """Atoms of a cloud from normals ``xi`` (6, N): x = x_c + sigma_r xi_x, ..., along the
+    tube axis v_z = v0 + dv_z + sigma_vz xi_vz (the Tables 2-3 parametrization)."""
+    cl = clouds or cfg.clouds
+    off = cl.upper if cloud == "upper" else cl.lower
+    i = cfg.interferometer
+    z0 = i.z0_m + (i.d_m if cloud == "upper" else 0.0)
+    x = np.stack(
+        [
+            off.x_m + cl.sigma_r_m * xi[0],
+            off.y_m + cl.sigma_r_m * xi[1],
+            z0 + off.z_m + cl.sigma_z_m * xi[2],
+        ],
+        axis=1,
+    )
+    v = np.stack(
+        [
+            off.vx_m_s + cl.sigma_vr_m_s * xi[3],
+            off.vy_m_s + cl.sigma_vr_m_s * xi[4],
+            cfg.v0_m_s + off.vz_m_s + cl.sigma_vz_m_s * xi[5],
+        ],
+        axis=1,
+    )
+    return Launch(x, v)
+
+
+def _coil_params(s: Solenoid) -> tuple[float, float, float, float]:
+    return s.radius_m, s.length_m, s.turns_per_m, s.current_a
+
+
+class FullPhysics:
+    """Per-atom phases and cloud fringes of one (built) apparatus; see the module docstring."""
+
+    def __init__(self, cfg: ApparatusConfig, full: FullEngine, built_app: BuiltApparatus) -> None:
+        self.cfg = cfg
+        self.full = full
+        self.built = built_app
+        env = cfg.environment
+        self.earth: EarthField = earth_field(
+            env.g_m_s2,
+            env.gravity_gradient_s2,
+            tensor=full.gradient_tensor,
+            rotating=full.rotation,
+            latitude_deg=full.latitude_deg,
+            azimuth_deg=full.azimuth_deg,
+            tilt_rad=built_app.tilt_rad,
+        )
+        self.first_half = Collocation.gauss(full.nodes_per_half)
+        self._maps: dict[str, FieldMap3D | None] = {}
+        self._coils: dict[Coils, tuple[CoilMap, CoilMap]] = {}
+        c = cfg.constants
+        self.k_eff_rad_m = cfg.k_eff_rad_m
+        self.m_over_hbar_s_m2 = c.m_atom_kg / c.hbar_J_s
+        self.half_width_m = 1.25 * full.tube_radius_m
+
+    # ------------------------------------------------------------------ fields
+    def z_range_m(self) -> tuple[float, float]:
+        """Heights the arms reach (source-mass frame), with a margin of 5 cm."""
+        i, T = self.cfg.interferometer, self.cfg.interferometer.T_s
+        g, v0 = self.cfg.environment.g_m_s2, self.cfg.v0_m_s
+        recoil = self.k_eff_rad_m / self.m_over_hbar_s_m2 * T
+        lo = i.z0_m + min(0.0, v0 * 2 * T - 2 * g * T * T) - recoil
+        hi = i.z0_m + i.d_m + v0 * v0 / (2 * g) + recoil
+        return lo - 0.05, hi + 0.05
+
+    def gravity_map(self, position: str) -> FieldMap3D | None:
+        """The built source mass at ``position`` as a FieldMap3D (None when removed)."""
+        if position not in self._maps:
+            sm = self.cfg.source_mass
+            pos = getattr(sm.positions, position)
+            if pos.removed:
+                self._maps[position] = None
+            else:
+                cyl = expand(sm, pos)
+                if self.built.source is not None:
+                    cyl = built(cyl, self.built.source)
+                f = self.full
+                cols = cylinder_columns(cyl, f.field_radial_nodes, f.field_azimuth_nodes)
+                G = self.cfg.constants.G_m3_kg_s2
+                self._maps[position] = FieldMap3D.build(
+                    lambda x, y, z: potential(cols, G, x, y, z),
+                    self.half_width_m,
+                    *self.z_range_m(),
+                    f.map_segment_m,
+                    f.map_degree_xy,
+                    f.map_degree_z,
+                )
+        return self._maps[position]
+
+    def coil_maps(self, coils: Coils) -> tuple[CoilMap, CoilMap]:
+        """(bias, short) maps; the short coil offset and tilted as built."""
+        if coils not in self._coils:
+            origin = coils.source_frame_origin_z_m
+            lo, hi = (z + origin for z in self.z_range_m())
+            maps = []
+            for coil, built_offset, tilt in (
+                (coils.bias, (0.0, 0.0, 0.0), (0.0, 0.0)),
+                (coils.short, self.built.coil_offset_m, self.built.coil_tilt_rad),
+            ):
+                centre = np.array([0.0, 0.0, coil.center_z_m]) + np.array(built_offset)
+                rho_max = min(self.half_width_m, 0.95 * coil.radius_m)
+                own = (lo - centre[2] - 0.02, hi - centre[2] + 0.02)
+                maps.append(
+                    CoilMap.build(
+                        _coil_params(coil),
+                        rho_max,
+                        own,
+                        rotation(*tilt),
+                        centre,
+                        self.full.coil_panel_m,
+                    )
+                )
+            self._coils[coils] = (maps[0], maps[1])
+        return self._coils[coils]
+
+    # ------------------------------------------------------------------ passes
+    def _constants(self, k_sign: int, detuning_hz: float) -> Array:
+        cfg, f = self.cfg, self.full
+        khat = np.array([0.0, 0.0, float(k_sign)])
+        c = np.zeros(paths.N_CONST)
+        c[paths.T_S] = cfg.interferometer.T_s
+        c[paths.M_HBAR] = self.m_over_hbar_s_m2
+        if f.wavefront:
+            c[paths.C_WF] = k_sign * self.k_eff_rad_m / (2.0 * f.wavefront_radius_m)
+        c[paths.T_DET] = f.detection_delay_s
+        c[paths.ORIGIN] = cfg.coils.source_frame_origin_z_m
+        c[paths.ALPHA] = cfg.constants.zeeman_alpha_hz_g2 / GAUSS_T**2
+        dk = 4.0 * math.pi * detuning_hz / cfg.constants.c_m_s
+        for start, vec in (
+            (paths.K_VEC, self.k_eff_rad_m * khat),
+            (paths.VR_VEC, self.k_eff_rad_m / self.m_over_hbar_s_m2 * khat),
+            (paths.DK_VEC, dk * khat),
+            (paths.DV_DK, dk / self.m_over_hbar_s_m2 * khat),
+            (paths.G_VEC, self.earth.g_vec_m_s2),
+            (paths.OMEGA, self.earth.omega_rad_s),
+            (paths.KHAT, khat),
+            (paths.V_NOM, np.array([0.0, 0.0, cfg.v0_m_s])),
+        ):
+            c[start : start + 3] = vec
+        c[paths.GAMMA : paths.GAMMA + 9] = self.earth.gradient_s2.ravel()
+        return c
+
+    def _second_half(self, coils: Coils | None) -> tuple[Collocation, Array, Array]:
+        """Collocation of [T, 2T] with the magnetic nodes (window edges) as extra targets."""
+        T = self.cfg.interferometer.T_s
+        if coils is None:
+            return Collocation.gauss(self.full.nodes_per_half), np.zeros(0), np.zeros(0, bool)
+        t_on = min(T + coils.pulse_start_after_pi_s, 2 * T) if coils.pulse_enabled else T
+        t_off = min(t_on + coils.pulse_duration_s, 2 * T) if coils.pulse_enabled else T
+        x, wx = np.polynomial.legendre.leggauss(_MAG_NODES)
+        us, ws, on = [], [], []
+        for lo, hi, inside in ((T, t_on, False), (t_on, t_off, True), (t_off, 2 * T, False)):
+            if hi <= lo:
+                continue
+            t = lo + 0.5 * (hi - lo) * (x + 1.0)
+            us.append(2.0 * (t - T) / T - 1.0)
+            ws.append(0.5 * (hi - lo) * wx / T)
+            on.append(np.full(_MAG_NODES, inside))
+        u = np.concatenate(us)
+        return (
+            Collocation.gauss(self.full.nodes_per_half, u),
+            np.concatenate(ws),
+            np.concatenate(on),
+        )
+
+    def run(
+        self,
+        atoms: Launch,
+        k_sign: int,
+        detuning_hz: float = 0.0,
+        position: str | None = None,
+        coils: Coils | None = None,
+    ) -> Array:
+        """The columns of paths.arm_phases, (N, paths.N_OUT): source mass at ``position``
+        (None: none), phi_B of ``coils`` (None: 0)."""
+        gmap = self.gravity_map(position) if position is not None else None
+        second, w_mag, on_mag = self._second_half(coils)
+        bias, short = self.coil_maps(coils) if coils is not None else (None, None)
+        b = bias.packed() if bias is not None else _NO_COIL
+        s = short.packed() if short is not None else _NO_COIL
+        out = np.empty((len(atoms), paths.N_OUT))
+        a = self.first_half
+        paths.arm_phases(
+            np.ascontiguousarray(atoms.x_m),
+            np.ascontiguousarray(atoms.v_m_s),
+            self._constants(k_sign, detuning_hz),
+            a.u,
+            a.w,
+            a.q1,
+            a.q2,
+            second.q1,
+            second.q2,
+            w_mag,
+            on_mag,
+            self.full.picard_iterations,
+            gmap is not None,
+            self.full.source_pull,
+            gmap.coef if gmap is not None else _NO_MAP,
+            gmap.half_width_m if gmap is not None else 1.0,
+            gmap.z_lo_m if gmap is not None else 0.0,
+            gmap.segment_m if gmap is not None else 1.0,
+            coils is not None,
+            b[0],
+            b[1],
+            s[0],
+            s[1],
+            out,
+        )
+        return out
+
+    # ------------------------------------------------------------------ outputs
+    def detected(self, out: Array) -> Array:
+        """1 for an atom that stays inside the tube and ends in the detection region."""
+        f = self.full
+        if not f.apertures:
+            return np.ones(len(out))
+        inside = out[:, paths.RMAX] < f.tube_radius_m**2
+        seen = out[:, paths.RDET] < f.detection_radius_m**2
+        return (inside & seen).astype(float)
+
+    def fringe(self, phi_rad: Array, out: Array) -> Fringe:
+        """The cloud's summed output for per-atom point phases ``phi_rad`` and pulse columns
+        ``out`` (velocities and radii at the pulses, apertures)."""
+        f = self.full
+        weight = self.detected(out)
+        if not f.finite_pulses:
+            return cloud_fringe(np.full(len(phi_rad), 0.5), -0.5 * np.exp(1j * phi_rad), weight)
+        omega0 = math.pi / f.pi_duration_s
+        w2 = f.beam_waist_m**2
+        omegas = [omega0 * np.exp(-2.0 * out[:, r] / w2) for r in (paths.R1, paths.R2, paths.R3)]
+        deltas = [self.k_eff_rad_m * out[:, k] for k in (paths.KV1, paths.KV2, paths.KV3)]
+        taus = (f.pi2_duration_s, f.pi_duration_s, f.pi2_duration_s)
+        A, C = atom_fringes(phi_rad, omegas, deltas, taus)
+        return cloud_fringe(A, C, weight)

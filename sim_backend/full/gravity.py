@@ -1,0 +1,137 @@
+"""Newtonian potential of bodies as sums of vertical mass columns (z integral in closed form).
+
+A body is cut into vertical columns at the nodes of a 2D quadrature of its cross-section; a
+column from z1 to z2 at horizontal distance s from the point, with linear density
+lambda(z') = l0 + l1 (z' - zc), has (G times)
+
+    int lambda / R dz' = l0 I0 + l1 ([R]_z1^z2 + (z - zc) I0),
+    I0 = asinh((z2 - z) / s) - asinh((z1 - z) / s),   R = sqrt(s^2 + (z' - z)^2).
+
+Cylinders: Gauss-Legendre in the radius and the trapezoid rule in the angle (periodic, so
+exponentially convergent for a point outside the body); a density gradient enters the column
+weights (horizontal) and l1 (vertical). Spheres: columns at r = R sin(theta), Gauss-Legendre
+in theta (smooth at the rim). This is not the analysis model's method (cylinder.py integrates
+an azimuth of closed-form r-z kernels); the two check each other.
+
+Convention: z up, U in J/kg, U < 0 near matter; points outside matter (s > 0 at every node).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import NDArray
+
+from sim_backend.full.bodies import Cylinders
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Columns:
+    """Mass columns: horizontal position, l0 (kg/m), l1 (kg/m^2), z1 < z2 and zc (m)."""
+
+    x_m: Array
+    y_m: Array
+    l0_kg_m: Array
+    l1_kg_m2: Array
+    z1_m: Array
+    z2_m: Array
+    zc_m: Array
+
+    @staticmethod
+    def concat(parts: list[Columns]) -> Columns:
+        names = ("x_m", "y_m", "l0_kg_m", "l1_kg_m2", "z1_m", "z2_m", "zc_m")
+        return Columns(*(np.concatenate([getattr(p, n) for p in parts]) for n in names))
+
+
+def cylinder_columns(cyl: Cylinders, n_radial: int, n_azimuth: int) -> Columns:
+    """Columns of every cylinder: ``n_radial`` Gauss-Legendre radii x ``n_azimuth`` angles."""
+    u, wu = np.polynomial.legendre.leggauss(n_radial)
+    phi = 2.0 * np.pi * (np.arange(n_azimuth) + 0.5) / n_azimuth
+    a, b = cyl.r_inner_m[:, None], cyl.r_outer_m[:, None]
+    r = 0.5 * (b - a) * (u[None, :] + 1.0) + a  # (N, n_radial)
+    w_area = 0.5 * (b - a) * wu[None, :] * r * (2.0 * np.pi / n_azimuth)  # r dr dphi
+    dx = r[:, :, None] * np.cos(phi)[None, None, :]
+    dy = r[:, :, None] * np.sin(phi)[None, None, :]
+    grad = cyl.gradient_rel_m
+    rho = cyl.density_kg_m3[:, None, None]
+    horizontal = 1.0 + grad[:, 0, None, None] * dx + grad[:, 1, None, None] * dy
+    l0 = rho * w_area[:, :, None] * horizontal
+    l1 = rho * w_area[:, :, None] * grad[:, 2, None, None] * np.ones_like(dx)
+    half = 0.5 * cyl.height_m[:, None, None] * np.ones_like(dx)
+    zc = cyl.z_m[:, None, None] * np.ones_like(dx)
+    return Columns(
+        (cyl.x_m[:, None, None] + dx).ravel(),
+        (cyl.y_m[:, None, None] + dy).ravel(),
+        l0.ravel(),
+        l1.ravel(),
+        (zc - half).ravel(),
+        (zc + half).ravel(),
+        zc.ravel(),
+    )
+
+
+def sphere_columns(
+    center_m: tuple[float, float, float],
+    radius_m: float,
+    density_kg_m3: float,
+    n_radial: int,
+    n_azimuth: int,
+) -> Columns:
+    """A uniform sphere: columns at r = R sin(theta), height 2 R cos(theta); r dr = R^2 sin
+    cos dtheta, Gauss-Legendre in theta on [0, pi/2]."""
+    u, wu = np.polynomial.legendre.leggauss(n_radial)
+    theta = 0.25 * np.pi * (u + 1.0)
+    w_theta = 0.25 * np.pi * wu
+    phi = 2.0 * np.pi * (np.arange(n_azimuth) + 0.5) / n_azimuth
+    r = radius_m * np.sin(theta)
+    half = radius_m * np.cos(theta)
+    w = density_kg_m3 * radius_m**2 * np.sin(theta) * np.cos(theta) * w_theta
+    w = w * 2.0 * np.pi / n_azimuth
+    x0, y0, z0 = center_m
+    R, P = np.meshgrid(r, phi, indexing="ij")
+    H, _ = np.meshgrid(half, phi, indexing="ij")
+    W, _ = np.meshgrid(w, phi, indexing="ij")
+    return Columns(
+        (x0 + R * np.cos(P)).ravel(),
+        (y0 + R * np.sin(P)).ravel(),
+        W.ravel(),
+        np.zeros(W.size),
+        (z0 - H).ravel(),
+        (z0 + H).ravel(),
+        np.full(W.size, z0),
+    )
+
+
+@njit(cache=True, parallel=True)
+def _potential(px, py, pz, cx, cy, l0, l1, z1, z2, zc, G, out):  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
+    for i in prange(px.shape[0]):
+        acc = 0.0
+        for j in range(cx.shape[0]):
+            dx = cx[j] - px[i]
+            dy = cy[j] - py[i]
+            s2 = dx * dx + dy * dy
+            s = math.sqrt(s2)
+            d1 = z1[j] - pz[i]
+            d2 = z2[j] - pz[i]
+            i0 = math.asinh(d2 / s) - math.asinh(d1 / s)
+            acc += l0[j] * i0
+            if l1[j] != 0.0:
+                r1 = math.sqrt(s2 + d1 * d1)
+                r2 = math.sqrt(s2 + d2 * d2)
+                acc += l1[j] * (r2 - r1 + (pz[i] - zc[j]) * i0)
+        out[i] = -G * acc
+
+
+def potential(columns: Columns, G_m3_kg_s2: float, x_m: Array, y_m: Array, z_m: Array) -> Array:
+    """U(x, y, z) in J/kg of the columns at the points (any common shape)."""
+    shape = np.shape(z_m)
+    pts = [np.ascontiguousarray(np.broadcast_to(a, shape), float).ravel() for a in (x_m, y_m, z_m)]
+    out = np.empty(pts[0].shape)
+    c = columns
+    _potential(*pts, c.x_m, c.y_m, c.l0_kg_m, c.l1_kg_m2, c.z1_m, c.z2_m, c.zc_m, G_m3_kg_s2, out)
+    return out.reshape(shape)
