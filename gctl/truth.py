@@ -14,6 +14,7 @@ import hashlib
 import os
 import secrets
 from pathlib import Path
+from typing import Any, Literal
 
 from pydantic import Field, ValidationError
 
@@ -24,12 +25,19 @@ SUFFIX = ".truth.json"
 
 
 class TruthRecord(Message):
-    """The simulated truth of one run (and of every resumption of it)."""
+    """The simulated truth of one run (and of every resumption of it). Version 2 adds what the
+    truth seed drew (the built apparatus of the full-physics rig); version 1 records still read."""
 
+    schema_version: Literal[1, 2] = 2  # type: ignore[assignment]
     run_id: str = Field(min_length=1, max_length=64)
     salt_hex: str = Field(min_length=32, max_length=64)
     truth_overrides: list[str] = Field(description="apparatus overrides of the simulated truth")
-    truth_seed: int | None = Field(None, ge=0, description="seed of drawn truth (none yet)")
+    truth_seed: int | None = Field(
+        None, ge=0, description="seed of the drawn truth (the built apparatus), not the noise seed"
+    )
+    drawn: dict[str, Any] | None = Field(
+        None, description="what the truth seed drew (sim_backend.full.truth), None: nothing drawn"
+    )
 
 
 class TruthError(UserError):
@@ -43,14 +51,29 @@ def truth_path(log_path: Path | str) -> Path:
 
 
 def new_truth(
-    run_id: str, truth_overrides: list[str], truth_seed: int | None = None
+    run_id: str,
+    truth_overrides: list[str],
+    truth_seed: int | None = None,
+    drawn: dict[str, Any] | None = None,
 ) -> TruthRecord:
     return TruthRecord(
         run_id=run_id,
         salt_hex=secrets.token_hex(16),
         truth_overrides=list(truth_overrides),
         truth_seed=truth_seed,
+        drawn=drawn,
     )
+
+
+def write_truth_file(path: Path | str, data: bytes) -> Path:
+    """Write sealed bytes to ``path`` itself (0600; never over an existing file)."""
+    try:
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+    except OSError as exc:
+        raise TruthError(f"cannot write the truth record {path}: {exc.strerror}") from None
+    with os.fdopen(fd, "wb") as f:
+        f.write(data)
+    return Path(path)
 
 
 def seal(record: TruthRecord) -> bytes:
@@ -63,11 +86,7 @@ def digest(data: bytes) -> str:
 
 def write_truth(log_path: Path | str, data: bytes) -> Path:
     """Write the sealed bytes beside ``log_path`` (0600; never over an existing file)."""
-    path = truth_path(log_path)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-    with os.fdopen(fd, "wb") as f:
-        f.write(data)
-    return path
+    return write_truth_file(truth_path(log_path), data)
 
 
 def read_truth(log_path: Path | str, sha256: str) -> tuple[TruthRecord, bytes]:

@@ -134,6 +134,12 @@ class FullEngine(Section):
         3, ge=1, le=20, description="trajectory fixed-point passes (converged by 3)"
     )
     rotation: bool = Field(True, description="Earth's rotation: Coriolis and centrifugal")
+    rotation_compensation: bool = Field(
+        True,
+        description="retro mirror counter-rotating the Earth's rotation (tip-tilt), as long-T "
+        "fountains do: without it the Coriolis phase of the thermal velocities washes out the "
+        "fringe (2 k Omega sigma_v T^2 ~ 3 rad here)",
+    )
     latitude_deg: float = Field(43.78, ge=-90, le=90, description="default: Florence")
     azimuth_deg: float = Field(
         0.0, ge=-360, le=360, description="azimuth of the apparatus x axis, east of north"
@@ -146,11 +152,12 @@ class FullEngine(Section):
     pi2_duration_s: float = Field(10e-6, gt=0, le=1e-3, description="pi/2 pulse length")
     pi_duration_s: float = Field(20e-6, gt=0, le=2e-3, description="pi pulse length")
     beam_waist_m: float = Field(
-        0.02, gt=1e-3, le=1.0, description="1/e^2 intensity radius of the Raman beam"
+        0.03, gt=1e-3, le=1.0, description="1/e^2 intensity radius of the Raman beam"
     )
     wavefront: bool = Field(True, description="Raman wavefront curvature")
     wavefront_radius_m: float = Field(
-        1000.0, description="curvature radius R: phase k r^2 / (2 R) added per pulse"
+        5000.0,
+        description="curvature radius R: phase k r^2 / (2 R) added per pulse (collimated beam)",
     )
     apertures: bool = Field(True, description="tube wall and finite detection region")
     tube_radius_m: float = Field(

@@ -32,6 +32,8 @@ from gctl.protocol.messages import (
 from gctl.protocol.server import DeviceStateError
 from sim_backend.config import SimulatorConfig
 from sim_backend.devices import SimCoils, SimRaman, SimSourceMass
+from sim_backend.full.table import FullTable
+from sim_backend.full.truth import BuiltApparatus, draw_apparatus
 from sim_backend.phases import PerShotPhysics, PhaseTable, Physics, State
 from sim_backend.shots import ShotNoise
 
@@ -45,18 +47,23 @@ class SimShot(ShotDriver):
         sim: SimulatorConfig,
         seed: int,
         local: dict[Device, SettingsDriver],
+        truth_seed: int | None = None,
     ) -> None:
         self.truth = truth
         self.sim = sim
         seeds = np.random.SeedSequence(seed).spawn(2)
         self._rng = np.random.default_rng(seeds[0])
         self.noise = ShotNoise(sim, self._rng)
-        physics = Physics(truth)
-        self.physics = (
-            PhaseTable(physics, sim.table, np.random.default_rng(seeds[1]))
-            if sim.table.mode == "table"
-            else PerShotPhysics(physics, sim.table)
-        )
+        self.physics: PhaseTable | PerShotPhysics | FullTable
+        if sim.engine == "full":
+            built = built_apparatus(truth, sim, truth_seed)
+            self.physics = FullTable(
+                truth, sim.full, sim.table, np.random.default_rng(seeds[1]), built
+            )
+        elif sim.table.mode == "table":
+            self.physics = PhaseTable(Physics(truth), sim.table, np.random.default_rng(seeds[1]))
+        else:
+            self.physics = PerShotPhysics(Physics(truth), sim.table)
         self._local = local
         self._remote = [d for d in SETTINGS_TYPES if d not in local]
         self._mirror: StateMirror | None = None
@@ -111,7 +118,12 @@ class SimShot(ShotDriver):
             self._elapsed_s += self.sim.clock.cycle_time_s
             delta, z, common = self.noise.next_shot()
             phi_u, phi_l = self.physics.phases_rad(state, delta, self._rng).tolist()
-            out = self.noise.detect(phi_u + self.noise.drift_rad(t_s, k_sign), phi_l, z, common)
+            drifted = phi_u + self.noise.drift_rad(t_s, k_sign)
+            if isinstance(self.physics, FullTable):
+                contrast, offset = self.physics.fringe_scales(state)
+                out = self.noise.detect(drifted, phi_l, z, common, contrast, offset - 0.5)
+            else:
+                out = self.noise.detect(drifted, phi_l, z, common)
         return ShotResult(
             shot_id=trigger.shot_id,
             timestamp_s=self._t0_s + t_s,
@@ -133,12 +145,32 @@ class SimShot(ShotDriver):
     def warm_up(self, k_sign: int, detuning_hz: float) -> None:
         """Build the model and the phase terms of the initial settings at both mass positions,
         so the first shots are not slow."""
-        if isinstance(self.physics, PhaseTable):
+        if isinstance(self.physics, PhaseTable | FullTable):
             for position in ("close", "far"):
                 state = State(k_sign, position, detuning_hz, self.truth.coils)
                 self.physics.entry(state)
         else:
             self.physics.physics.warm_up(k_sign)
+
+
+def built_apparatus(
+    truth: ApparatusConfig, sim: SimulatorConfig, truth_seed: int | None
+) -> BuiltApparatus:
+    """The apparatus the full engine simulates: drawn from the truth seed within the config's
+    tolerances (``full.real_apparatus``), else the nominal one."""
+    if sim.full.real_apparatus and truth_seed is not None:
+        return draw_apparatus(truth, truth_seed)
+    return BuiltApparatus.nominal()
+
+
+def drawn_truth(
+    truth: ApparatusConfig, sim: SimulatorConfig, truth_seed: int | None
+) -> dict[str, object] | None:
+    """What the truth seed draws for this simulator (the sealed record's ``drawn``), or None
+    when it draws nothing (the model engine, or a nominal apparatus)."""
+    if sim.engine != "full" or not sim.full.real_apparatus or truth_seed is None:
+        return None
+    return built_apparatus(truth, sim, truth_seed).as_record()
 
 
 class Instrument:
@@ -152,6 +184,7 @@ class Instrument:
         sim: SimulatorConfig,
         seed: int,
         devices: Iterable[Device] = DEVICES,
+        truth_seed: int | None = None,
     ) -> None:
         self.truth = truth
         self.sim = sim
@@ -161,11 +194,12 @@ class Instrument:
         self.coils = SimCoils(truth, sim)
         settings: list[SettingsDriver] = [self.raman, self.mass, self.coils]
         local = {d.device: d for d in settings if d.device in self.devices}
-        self.shot = SimShot(truth, sim, seed, local) if "shot" in self.devices else None
+        shot = "shot" in self.devices
+        self.shot = SimShot(truth, sim, seed, local, truth_seed) if shot else None
         self.drivers: list[Driver] = [*local.values(), *([self.shot] if self.shot else [])]
 
     @property
-    def physics(self) -> PhaseTable | PerShotPhysics:
+    def physics(self) -> PhaseTable | PerShotPhysics | FullTable:
         assert self.shot is not None, "no shot device in this instrument"
         return self.shot.physics
 

@@ -17,10 +17,11 @@ def sim_node(
     seed: int,
     rig: str,
     devices: Iterable[Device] = DEVICES,
+    truth_seed: int | None = None,
 ) -> DriverNode:
     """A node serving ``devices`` of a simulated rig, warmed up (phase tables built). Its name
     is ``sim_backend`` for the whole rig, e.g. ``sim-raman-shot`` for a part of it."""
-    instrument = Instrument(truth, sim, seed, devices)
+    instrument = Instrument(truth, sim, seed, devices, truth_seed)
     instrument.warm_up()
     whole = instrument.devices == list(DEVICES)
     name = "sim_backend" if whole else "sim-" + "-".join(instrument.devices)

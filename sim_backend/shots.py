@@ -16,7 +16,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from sim_backend.config import SimulatorConfig
-from sim_backend.phases import N_PARAMS, OFFSETS, WIDTHS
+from sim_backend.state import N_PARAMS, OFFSETS, WIDTHS
 
 Array = NDArray[np.float64]
 
@@ -81,19 +81,31 @@ class ShotNoise:
         return k_sign * (d.rate_rad_per_h * t_s / 3600.0 + sine)
 
     def detect(
-        self, phi_upper_rad: float, phi_lower_rad: float, z: Array, common: float
+        self,
+        phi_upper_rad: float,
+        phi_lower_rad: float,
+        z: Array,
+        common: float,
+        fringe_contrast: Array | None = None,
+        offset_shift: Array | None = None,
     ) -> Detected:
-        """Outputs of one shot for the given cloud phases (drift already included)."""
+        """Outputs of one shot for the given cloud phases (drift already included). The full
+        engine gives each cloud's summed-fringe contrast (scaling the detection's) and the
+        offset's departure from 1/2 (upper, lower)."""
         det, ph = self.sim.detection, self.sim.phases
         z0, z1, z2, z3, z4, z5, z6 = z.tolist()
         phi_u = phi_upper_rad + common + ph.differential_noise_std_rad * z0
         phi_l = phi_lower_rad + common
         c_u = det.contrast_upper * (1.0 + det.contrast_jitter_rel * z1)
         c_l = det.contrast_lower * (1.0 + det.contrast_jitter_rel * z2)
+        o_u, o_l = det.offset_upper, det.offset_lower
+        if fringe_contrast is not None and offset_shift is not None:
+            c_u, c_l = c_u * float(fringe_contrast[0]), c_l * float(fringe_contrast[1])
+            o_u, o_l = o_u + float(offset_shift[0]), o_l + float(offset_shift[1])
         n_u = max(det.atoms_mean * (1.0 + det.atoms_jitter_rel * z3), 1.0)
         n_l = max(det.atoms_mean * (1.0 + det.atoms_jitter_rel * z4), 1.0)
-        p_u = det.offset_upper + 0.5 * c_u * math.cos(phi_u)
-        p_l = det.offset_lower + 0.5 * c_l * math.cos(phi_l)
+        p_u = o_u + 0.5 * c_u * math.cos(phi_u)
+        p_l = o_l + 0.5 * c_l * math.cos(phi_l)
         return Detected(
             p_upper=p_u + self._noise_std(p_u, n_u) * z5,
             p_lower=p_l + self._noise_std(p_l, n_l) * z6,

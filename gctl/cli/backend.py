@@ -19,8 +19,10 @@ from gctl.protocol.keys import DEVICES, Device, check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
 
 if TYPE_CHECKING:
+    from gctl.config.schema import ApparatusConfig
     from gctl.conformance import Check
     from gctl.drivers.kit import DriverNode
+    from sim_backend.config import SimulatorConfig
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -31,6 +33,12 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="serve the raman, source_mass, coils and shot devices over Zenoh",
         description="Serve a simulated rig. The apparatus config (--preset/--config/--set) is "
         "what the analysis also believes; --truth-set changes only the simulated truth.",
+    )
+    serve.add_argument(
+        "--truth-out",
+        metavar="FILE",
+        help="write the sealed truth record (truth overrides, truth seed, what it drew) here, "
+        "where the rig runs (never over an existing file)",
     )
     serve.add_argument(
         "--devices",
@@ -96,6 +104,13 @@ def add_sim_options(parser: argparse.ArgumentParser) -> None:
         "--sim-set", action="append", default=[], metavar="KEY=VALUE", help="simulator override"
     )
     parser.add_argument("--seed", type=int, default=0, help="noise seed (default 0)")
+    parser.add_argument(
+        "--truth-seed",
+        type=int,
+        metavar="N",
+        help="seed of the drawn truth (the built apparatus of engine=full), not the noise seed; "
+        "default: nominal apparatus",
+    )
 
 
 def node_endpoints(args: argparse.Namespace) -> tuple[str, list[str], list[str]]:
@@ -130,8 +145,28 @@ def sim_node_from_args(args: argparse.Namespace, rig: str, devices: list[Device]
         sim = load_simulator_config(args.sim_config, args.sim_set)
     except ConfigError as exc:
         raise UserError(str(exc)) from None
+    if args.truth_seed is not None and args.truth_seed < 0:
+        raise UserError(f"--truth-seed must be >= 0 (got {args.truth_seed})")
     args.overrides = [*args.overrides, *args.truth_set]
-    return sim_node(apparatus_from_args(args), sim, args.seed, rig, devices)
+    truth = apparatus_from_args(args)
+    if getattr(args, "truth_out", None):
+        _write_truth_out(args, truth, sim, rig)
+    return sim_node(truth, sim, args.seed, rig, devices, args.truth_seed)
+
+
+def _write_truth_out(
+    args: argparse.Namespace, truth: ApparatusConfig, sim: SimulatorConfig, rig: str
+) -> None:
+    """The sealed truth record of a served rig, written where it runs (``--truth-out``)."""
+    import time
+
+    from gctl.truth import new_truth, seal, write_truth_file
+    from sim_backend.instrument import drawn_truth
+
+    run_id = f"backend-{rig}-{time.strftime('%Y%m%dT%H%M%S')}"
+    drawn = drawn_truth(truth, sim, args.truth_seed)
+    record = new_truth(run_id, list(args.truth_set), args.truth_seed, drawn)
+    write_truth_file(args.truth_out, seal(record))
 
 
 def run_serve(args: argparse.Namespace) -> int:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import secrets
 import signal
 import sys
 import threading
@@ -79,6 +80,13 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         default=[],
         metavar="KEY=VALUE",
         help="embedded simulator only: simulator config override",
+    )
+    run.add_argument(
+        "--truth-seed",
+        type=int,
+        metavar="N",
+        help="embedded simulator only: seed of the drawn truth (the built apparatus of "
+        "--sim-set engine=full), sealed in the truth record (default: a random one)",
     )
     run.add_argument(
         "--analysis-atoms",
@@ -151,6 +159,7 @@ class _Setup:
     truth: bytes | None = None  # sealed truth record (embedded simulator)
     sim_overrides: list[str] = field(default_factory=list)
     noise_seed: int = 0
+    truth_seed: int | None = None
 
 
 def _new_setup(args: argparse.Namespace) -> _Setup:
@@ -166,6 +175,9 @@ def _new_setup(args: argparse.Namespace) -> _Setup:
     except ConfigError as exc:
         raise UserError(str(exc)) from None
     out = Path(args.out or time.strftime("campaign-%Y%m%d-%H%M%S.mcap"))
+    if args.truth_seed is not None and args.truth_seed < 0:
+        raise UserError(f"--truth-seed must be >= 0 (got {args.truth_seed})")
+    truth_seed = args.truth_seed if args.truth_seed is not None else secrets.randbelow(2**62)
     return _Setup(
         plan,
         plan_text,
@@ -174,6 +186,7 @@ def _new_setup(args: argparse.Namespace) -> _Setup:
         truth_overrides=list(args.truth_set),
         sim_overrides=list(args.sim_set),
         noise_seed=plan.backend_seed,
+        truth_seed=truth_seed,
     )
 
 
@@ -190,8 +203,10 @@ def _resume_setup(args: argparse.Namespace) -> _Setup:
             "--resume takes the plan and config from the log: give neither a plan "
             "nor --shots/--seed/--plan-set/--preset/--config/--set"
         )
-    if args.truth_set or args.sim_set:
-        raise UserError("--resume keeps the simulator of the log: no --truth-set or --sim-set")
+    if args.truth_set or args.sim_set or args.truth_seed is not None:
+        raise UserError(
+            "--resume keeps the simulator of the log: no --truth-set, --sim-set or --truth-seed"
+        )
     path = Path(args.resume)
     if not path.is_file():
         raise UserError(f"no such log file: {path}")
@@ -216,6 +231,7 @@ def _resume_setup(args: argparse.Namespace) -> _Setup:
         if b.truth_sha256 is not None:
             record, setup.truth = read_truth(path, b.truth_sha256)
             setup.truth_overrides = record.truth_overrides
+            setup.truth_seed = record.truth_seed  # the same built apparatus
         setup.sim_overrides = list(b.sim_overrides)
         setup.noise_seed = (b.noise_seed or 0) + 1 + src.n_resumed  # fresh noise
     return setup
@@ -244,6 +260,22 @@ def _simulator_record(overrides: list[str]) -> dict[str, Any]:
         raise UserError(str(exc)) from None
 
 
+def _drawn_truth(setup: _Setup) -> dict[str, Any] | None:
+    """What the embedded simulator's truth seed draws (for the sealed record)."""
+    from gctl.config.loader import apply_overrides, validate
+    from gctl.config.schema import ApparatusConfig
+    from sim_backend.config import load_simulator_config
+    from sim_backend.instrument import drawn_truth
+
+    try:
+        data = apply_overrides(setup.cfg.model_dump(mode="json"), setup.truth_overrides)
+        truth = validate(ApparatusConfig, data, "truth config")
+        sim = load_simulator_config(None, setup.sim_overrides)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    return drawn_truth(truth, sim, setup.truth_seed)
+
+
 def _start_backend(stack: ExitStack, setup: _Setup, endpoint: str, tmp_dir: Path) -> BackendProcess:
     """The embedded simulator: the logged apparatus config plus the truth overrides."""
     from gctl.backend_process import BackendProcess
@@ -253,6 +285,8 @@ def _start_backend(stack: ExitStack, setup: _Setup, endpoint: str, tmp_dir: Path
     cfg_file.write_text(to_toml(setup.cfg), "utf-8")
     serve = ["--rig", setup.plan.rig, "--listen", endpoint, "--seed", str(setup.noise_seed)]
     serve += ["--config", str(cfg_file)]
+    if setup.truth_seed is not None:
+        serve += ["--truth-seed", str(setup.truth_seed)]
     for flag, values in (
         ("--truth-set", setup.truth_overrides),
         ("--sim-set", setup.sim_overrides),
@@ -279,8 +313,12 @@ def run_campaign(args: argparse.Namespace) -> int:
     from gctl.truth import digest, new_truth, seal
     from gctl.wiring import analysis_ports, zenoh_rig
 
-    if args.connect and (args.truth_set or args.sim_set or args.seed is not None):
-        raise UserError("--truth-set, --sim-set and --seed apply to the embedded simulator only")
+    if args.connect and (
+        args.truth_set or args.sim_set or args.seed is not None or args.truth_seed is not None
+    ):
+        raise UserError(
+            "--truth-set, --sim-set, --seed and --truth-seed apply to the embedded simulator only"
+        )
     try:
         endpoint = check_endpoint(args.connect) if args.connect else free_tcp_endpoint()
     except ValueError as exc:
@@ -300,7 +338,9 @@ def run_campaign(args: argparse.Namespace) -> int:
         shot_s = plan.shot_timeout_s or SHOT_TIMEOUT_MARGIN_S
         plan = plan.model_copy(update={"resume_timeout_s": 0.0, "shot_timeout_s": shot_s})
         if setup.truth is None:
-            setup.truth = seal(new_truth(run_id, setup.truth_overrides))
+            drawn = _drawn_truth(setup)
+            record = new_truth(run_id, setup.truth_overrides, setup.truth_seed, drawn)
+            setup.truth = seal(record)
         backend_info = records.BackendInfo(
             kind="embedded-simulator",
             endpoint=endpoint,

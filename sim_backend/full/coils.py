@@ -125,7 +125,14 @@ class CoilMap:
         for c, v in enumerate((bz, br)):
             vals = v.reshape(degree_w + 1, n_seg, degree_z + 1).transpose(1, 0, 2)
             coef[c] = np.einsum("ai,ck,sik->sac", Mw, Mz, vals)
-        return cls(coef, rho_max_m, z_lo, segment_m, np.asarray(rotation), np.asarray(centre_m))
+        return cls(
+            np.ascontiguousarray(coef),
+            rho_max_m,
+            z_lo,
+            segment_m,
+            np.asarray(rotation, float),
+            np.asarray(centre_m, float),
+        )
 
     def packed(self) -> tuple[Array, Array]:
         """(coef, params) for coil_b: params = rho_max, z_lo, segment, R (9), centre (3)."""
@@ -158,22 +165,27 @@ def coil_b(coef, p, x, y, z):  # type: ignore[no-untyped-def]  # pragma: no cove
     uz = 2.0 * (t - s) - 1.0
     rho2 = ox * ox + oy * oy
     w = 2.0 * rho2 / (p[0] * p[0]) - 1.0
+    tz = np.empty(n_z)
+    tz[0] = 1.0
+    if n_z > 1:
+        tz[1] = uz
+    for k in range(2, n_z):
+        tz[k] = 2.0 * uz * tz[k - 1] - tz[k - 2]
     bz = 0.0
     br = 0.0
-    tw0, tw1 = 1.0, w
+    tw_prev, tw = 0.0, 1.0
     for i in range(n_w):
-        tw = tw0 if i == 0 else tw1
-        if i >= 2:
-            tw = 2.0 * w * tw1 - tw0
-            tw0, tw1 = tw1, tw
-        tz0, tz1 = 1.0, uz
+        if i == 1:
+            tw_prev, tw = tw, w
+        elif i >= 2:
+            tw_prev, tw = tw, 2.0 * w * tw - tw_prev
+        sz = 0.0
+        sr = 0.0
         for k in range(n_z):
-            tz = tz0 if k == 0 else tz1
-            if k >= 2:
-                tz = 2.0 * uz * tz1 - tz0
-                tz0, tz1 = tz1, tz
-            bz += coef[0, s, i, k] * tw * tz
-            br += coef[1, s, i, k] * tw * tz
+            sz += coef[0, s, i, k] * tz[k]
+            sr += coef[1, s, i, k] * tz[k]
+        bz += sz * tw
+        br += sr * tw
     bx_own, by_own = br * ox, br * oy
     out[0] = p[3] * bx_own + p[4] * by_own + p[5] * bz
     out[1] = p[6] * bx_own + p[7] * by_own + p[8] * bz

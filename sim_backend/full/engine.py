@@ -32,6 +32,7 @@ from sim_backend.full.collocation import Collocation
 from sim_backend.full.earth import EarthField, earth_field, rotation
 from sim_backend.full.fieldmap import FieldMap3D
 from sim_backend.full.gravity import cylinder_columns, potential
+from sim_backend.full.mapcache import cached_map, map_key
 from sim_backend.full.pulses import Fringe, atom_fringes, cloud_fringe
 from sim_backend.full.truth import BuiltApparatus
 
@@ -139,13 +140,13 @@ class FullPhysics:
                 f = self.full
                 cols = cylinder_columns(cyl, f.field_radial_nodes, f.field_azimuth_nodes)
                 G = self.cfg.constants.G_m3_kg_s2
-                self._maps[position] = FieldMap3D.build(
-                    lambda x, y, z: potential(cols, G, x, y, z),
-                    self.half_width_m,
-                    *self.z_range_m(),
-                    f.map_segment_m,
-                    f.map_degree_xy,
-                    f.map_degree_z,
+                box = (self.half_width_m, *self.z_range_m(), f.map_segment_m)
+                degrees = (f.map_degree_xy, f.map_degree_z)
+                self._maps[position] = cached_map(
+                    map_key(cols, G, (*box, *degrees)),
+                    lambda: FieldMap3D.build(
+                        lambda x, y, z: potential(cols, G, x, y, z), *box, *degrees
+                    ),
                 )
         return self._maps[position]
 
@@ -200,6 +201,10 @@ class FullPhysics:
         ):
             c[start : start + 3] = vec
         c[paths.GAMMA : paths.GAMMA + 9] = self.earth.gradient_s2.ravel()
+        if f.rotation_compensation:
+            c[paths.K_ROT : paths.K_ROT + 3] = -np.cross(
+                self.earth.omega_rad_s, c[paths.K_VEC : paths.K_VEC + 3]
+            )
         return c
 
     def _second_half(self, coils: Coils | None) -> tuple[Collocation, Array, Array]:

@@ -20,6 +20,8 @@ separation, with the rotating-frame Lagrangian L = m v^2 / 2 + m v.(Omega x x)
 
     laser: k.delta_a(0) - (k+dk).delta_a(T) - (k+dk).delta_b(T) + k.delta_b(2T)
            - dk.(x_ref,a(T) + x_ref,b(T)) + wavefront terms W(x) = c_wf (x^2 + y^2) per vertex
+           + (k_j - k).x_j of a wavevector turned by a counter-rotating retro mirror,
+           k_j = k - (Omega x k) t_j (its kicks are taken along k: a 1e-7 m arm change)
     separation: pbar . (x_b(2T) - x_a(2T)) / hbar, canonical p = m (v + Omega x x), after the
            last kick (port of the unkicked state).
 
@@ -42,7 +44,8 @@ from sim_backend.full.fieldmap import map_eval
 T_S, M_HBAR, C_WF, T_DET, ORIGIN, ALPHA = range(6)
 K_VEC, VR_VEC, DK_VEC, DV_DK, G_VEC, OMEGA, KHAT, V_NOM = (6 + 3 * i for i in range(8))
 GAMMA = 30  # 9 entries, row-major
-N_CONST = 39
+K_ROT = 39  # dk_eff/dt of a retro mirror counter-rotating the Earth's rotation: -Omega x k
+N_CONST = 42
 # output columns of arm_phases
 PHI, PHI_B, KV1, KV2, KV3, R1, R2, R3, RMAX, RDET = range(10)
 N_OUT = 10
@@ -343,6 +346,9 @@ def _total_phase(c, dT, d2T, xT, x2T, v2T, action, start):  # type: ignore[no-un
         k, dk = c[K_VEC + r], c[DK_VEC + r]
         x_ref_sum = xT[0, r] - dT[0, r] + xT[1, r] - dT[1, r]
         phi += -(k + dk) * (dT[0, r] + dT[1, r]) + k * d2T[1, r] - dk * x_ref_sum
+        # k_j = k + K_ROT t_j: the turned wavevector at the pulses, on the whole arm positions
+        kr = c[K_ROT + r]
+        phi += -kr * c[T_S] * (xT[0, r] + xT[1, r]) + kr * 2.0 * c[T_S] * x2T[1, r]
     phi += _wavefront(c, start[0], start[1]) - _wavefront(c, xT[0, 0], xT[0, 1])
     phi += -_wavefront(c, xT[1, 0], xT[1, 1]) + _wavefront(c, x2T[1, 0], x2T[1, 1])
     # separation: canonical momenta after the last kick (arm b gives back hbar k)

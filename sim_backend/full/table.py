@@ -1,0 +1,122 @@
+"""Per-setting tables of the full engine: each cloud's summed fringe and its jitter Jacobian.
+
+As the model engine's PhaseTable (sim_backend.phases): per device state, the phase of each cloud
+(``n_atoms`` atoms) and its Jacobian in the 16 jittered cloud parameters (central differences
+on ``n_atoms_jacobian`` atoms, the same atoms at every step and state); a shot adds J . delta.
+Here the phase is arg of the cloud's summed fringe (pulses.py), and the table also holds each
+cloud's contrast and offset. The per-atom phases come from three cached passes (engine.py).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gctl.config.schema import ApparatusConfig, Coils
+from sim_backend.config import FullEngine, Table
+from sim_backend.full import paths
+from sim_backend.full.engine import FullPhysics, Launch, antithetic_normals, launch
+from sim_backend.full.pulses import Fringe
+from sim_backend.full.truth import BuiltApparatus
+from sim_backend.state import CLOUDS, N_PARAMS, OFFSETS, WIDTHS, Cloud, State, jittered_clouds
+
+Array = NDArray[np.float64]
+
+
+class FullTable:
+    """Cached cloud fringes of a FullPhysics per device state (``engine = "full"``)."""
+
+    def __init__(
+        self,
+        truth: ApparatusConfig,
+        full: FullEngine,
+        table: Table,
+        rng: np.random.Generator,
+        built_app: BuiltApparatus,
+    ) -> None:
+        self.physics = FullPhysics(truth, full, built_app)
+        self.full = full
+        n = len(OFFSETS)
+        steps = [table.step_position_m] * 3 + [table.step_velocity_m_s] * 3
+        self._steps = np.array(steps * 2 + [table.step_width_rel] * len(WIDTHS))
+        self._params = {
+            "upper": [*range(n), *range(2 * n, N_PARAMS)],
+            "lower": [*range(n, 2 * n), *range(2 * n, N_PARAMS)],
+        }
+        self._atoms = {c: self._stencil(c, rng) for c in CLOUDS}
+        self._passes: dict[tuple[object, ...], dict[Cloud, Array]] = {}
+        self._states: dict[State, tuple[Array, Array, Array, Array]] = {}
+
+    def _stencil(self, cloud: Cloud, rng: np.random.Generator) -> Launch:
+        """The nominal cloud (n_atoms), then the Jacobian atoms at +step and -step of each of
+        the cloud's parameters."""
+        cfg = self.physics.cfg
+        groups = [launch(cfg, cloud, antithetic_normals(rng, self.full.n_atoms))]
+        xi = antithetic_normals(rng, self.full.n_atoms_jacobian)
+        for p in self._params[cloud]:
+            for sign in (1.0, -1.0):
+                d = np.zeros(N_PARAMS)
+                d[p] = sign * self._steps[p]
+                groups.append(launch(cfg, cloud, xi, jittered_clouds(cfg.clouds, d)))
+        return Launch(
+            np.concatenate([g.x_m for g in groups]), np.concatenate([g.v_m_s for g in groups])
+        )
+
+    def _pass(self, key: tuple[object, ...]) -> dict[Cloud, Array]:
+        """Engine output per cloud of ("position", k, pos), ("dk", k, nu) or ("coils", k, c)."""
+        hit = self._passes.get(key)
+        if hit is None:
+            kind, k_sign, arg = key
+            run = self.physics.run
+            hit = {}
+            for cloud in CLOUDS:
+                atoms = self._atoms[cloud]
+                if kind == "position":
+                    hit[cloud] = run(atoms, k_sign, 0.0, position=str(arg))  # type: ignore[arg-type]
+                elif kind == "dk":
+                    out = run(atoms, k_sign, float(arg))[:, paths.PHI]  # type: ignore[arg-type]
+                    hit[cloud] = out - run(atoms, k_sign, 0.0)[:, paths.PHI]  # type: ignore[arg-type]
+                else:
+                    coils = arg if isinstance(arg, Coils) else None
+                    hit[cloud] = run(atoms, k_sign, 0.0, coils=coils)[:, paths.PHI_B]  # type: ignore[arg-type]
+            self._passes[key] = hit
+        return hit
+
+    def fringes(self, state: State, cloud: Cloud) -> list[Fringe]:
+        """The fringe of each atom group of ``cloud`` (nominal first, then the stencil)."""
+        base = self._pass(("position", state.k_sign, state.position))[cloud]
+        comp = self._pass(("dk", state.k_sign, state.detuning_hz))[cloud]
+        mag = self._pass(("coils", state.k_sign, state.coils))[cloud]
+        phi = base[:, paths.PHI] + comp + mag
+        n0, nj = self.full.n_atoms, self.full.n_atoms_jacobian
+        bounds = [0, n0, *(n0 + nj * (g + 1) for g in range(2 * len(self._params[cloud])))]
+        fringe = self.physics.fringe
+        return [fringe(phi[a:b], base[a:b]) for a, b in itertools.pairwise(bounds)]
+
+    def entry(self, state: State) -> tuple[Array, Array, Array, Array]:
+        """(phi0 (2,), jacobian (2, 16), contrast (2,), offset (2,)), upper then lower, cached."""
+        hit = self._states.get(state)
+        if hit is None:
+            phi0, jac = np.zeros(2), np.zeros((2, N_PARAMS))
+            contrast, offset = np.zeros(2), np.zeros(2)
+            for row, cloud in enumerate(CLOUDS):
+                f = self.fringes(state, cloud)
+                phi0[row], contrast[row], offset[row] = f[0].phase_rad, f[0].contrast, f[0].offset
+                ph = np.array([g.phase_rad for g in f[1:]])
+                step = np.angle(np.exp(1j * (ph[0::2] - ph[1::2])))  # each pair, unwrapped
+                params = self._params[cloud]
+                jac[row, params] = step / (2.0 * self._steps[params])
+            hit = self._states[state] = (phi0, jac, contrast, offset)
+        return hit
+
+    def phases_rad(self, state: State, delta: Array, rng: np.random.Generator) -> Array:
+        """Cloud phases (upper, lower) of one shot with parameter jitter ``delta``."""
+        phi0, jac, _, _ = self.entry(state)
+        return phi0 + jac @ delta
+
+    def fringe_scales(self, state: State) -> tuple[Array, Array]:
+        """(contrast, offset) of the two clouds' summed fringes (ideal: 1 and 0.5)."""
+        _, _, contrast, offset = self.entry(state)
+        return contrast, offset

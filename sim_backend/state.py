@@ -1,0 +1,46 @@
+"""What the simulated phases depend on, shared by the two phase engines: the device state and
+the 16 jittered cloud parameters (the barycentre offsets of the upper (0-5) and lower (6-11)
+cloud in the order OFFSETS, then the relative changes of the four widths (12-15, WIDTHS,
+common to both clouds))."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gctl.config.schema import Clouds, Coils
+
+Array = NDArray[np.float64]
+Cloud = Literal["upper", "lower"]
+CLOUDS: tuple[Cloud, Cloud] = ("upper", "lower")
+OFFSETS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
+WIDTHS = ("sigma_r_m", "sigma_z_m", "sigma_vr_m_s", "sigma_vz_m_s")
+N_PARAMS = 2 * len(OFFSETS) + len(WIDTHS)
+
+
+@dataclass(frozen=True)
+class State:
+    """What the phases depend on: the applied device settings, as the model sees them."""
+
+    k_sign: int
+    position: Literal["close", "far"]
+    detuning_hz: float
+    coils: Coils
+
+
+def jittered_clouds(clouds: Clouds, delta: Array) -> Clouds:
+    """``clouds`` with the 16 parameters of ``delta`` added (offsets) or applied (widths)."""
+    n = len(OFFSETS)
+    upper = {f: getattr(clouds.upper, f) + float(delta[i]) for i, f in enumerate(OFFSETS)}
+    lower = {f: getattr(clouds.lower, f) + float(delta[n + i]) for i, f in enumerate(OFFSETS)}
+    widths = {f: getattr(clouds, f) * (1.0 + float(delta[2 * n + i])) for i, f in enumerate(WIDTHS)}
+    return clouds.model_copy(
+        update={
+            "upper": clouds.upper.model_copy(update=upper),
+            "lower": clouds.lower.model_copy(update=lower),
+            **widths,
+        }
+    )
