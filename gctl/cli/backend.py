@@ -49,6 +49,28 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     add_node_options(serve)
     add_sim_options(serve)
     serve.set_defaults(func=run_serve)
+    fid = sub.add_parser(
+        "fidelity",
+        help="what each effect of the full-physics rig does to Phi_r^FC (ppm of G)",
+        description="Switch on each effect of the full engine alone (rotation, gradient tensor, "
+        "finite pulses, wavefront, apertures, the drawn real apparatus), then all together, and "
+        "print the shift of Phi_r^FC in ppm of G and of each interferometer's phase.",
+    )
+    add_config_options(fid)
+    fid.add_argument("--atoms", type=int, default=2000, help="atoms per cloud (default 2000)")
+    fid.add_argument("--seed", type=int, default=0, help="seed of the atoms (default 0)")
+    fid.add_argument(
+        "--truth-seed", type=int, default=0, help="seed of the drawn apparatus (default 0)"
+    )
+    fid.add_argument(
+        "--sim-set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="e.g. full.pi_duration_s=4e-5",
+    )
+    add_json_option(fid)
+    fid.set_defaults(func=run_fidelity)
     check = sub.add_parser(
         "check",
         help="check a running rig (simulated or a lab driver) against the protocol",
@@ -187,6 +209,38 @@ def serve_node(
         run_node(node, listen, connect, args.exit_on_stdin_eof, args.zenoh_config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+
+
+def run_fidelity(args: argparse.Namespace) -> int:
+    from gctl.config.loader import ConfigError
+    from sim_backend.config import load_simulator_config
+    from sim_backend.full.fidelity import fidelity_table
+
+    if args.atoms < 2 or args.atoms % 2:
+        raise UserError(f"--atoms must be an even number >= 2 (got {args.atoms})")
+    if args.truth_seed < 0 or args.seed < 0:
+        raise UserError("--seed and --truth-seed must be >= 0")
+    try:
+        sim = load_simulator_config(None, args.sim_set)
+    except ConfigError as exc:
+        raise UserError(str(exc)) from None
+    cfg = apparatus_from_args(args)
+    rows = fidelity_table(cfg, sim.full, args.atoms, args.seed, args.truth_seed)
+    if args.json:
+        print_json({"preset": cfg.name, "atoms": args.atoms, "rows": [r.as_dict() for r in rows]})
+        return 0
+    print(f"{cfg.name}: Phi_r^FC = {rows[0].phi_fc_rad:.9f} rad with the model's physics")
+    print(
+        f"{'effect':22} {'ppm of G':>10} {'dPhi_FC urad':>13} {'upper urad':>12} "
+        f"{'lower urad':>12} {'contrast u/l':>13}"
+    )
+    for r in rows:
+        print(
+            f"{r.effects:22} {r.shift_ppm_of_G:10.3f} {1e6 * r.shift_rad:13.3f} "
+            f"{1e6 * r.upper_shift_rad:12.1f} {1e6 * r.lower_shift_rad:12.1f} "
+            f"{r.contrast_upper:6.3f}/{r.contrast_lower:.3f}"
+        )
+    return 0
 
 
 def run_check(args: argparse.Namespace) -> int:

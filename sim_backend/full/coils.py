@@ -108,9 +108,9 @@ class CoilMap:
         rotation: Array,
         centre_m: Array,
         panel_m: float,
-        degree_w: int = 7,
+        degree_w: int = 12,
         degree_z: int = 11,
-        segment_m: float = 0.02,
+        segment_m: float = 0.01,
     ) -> CoilMap:
         """``coil`` = (radius, length, turns per metre, current); z range in its own frame."""
         z_lo, z_hi = z_range_m

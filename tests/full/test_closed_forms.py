@@ -61,7 +61,7 @@ def test_finite_pulse_phase_matches_the_sensitivity_function() -> None:
     n = 1
     rabi = [np.full(n, omega)] * 3
     deltas = [np.full(n, k * a * t) for t in (0.0, T, 2 * T)]
-    A, C = atom_fringes(np.full(n, k * a * T**2), rabi, deltas, (tau, 2 * tau, tau))
+    _, C = atom_fringes(np.full(n, k * a * T**2), rabi, deltas, (tau, 2 * tau, tau))
     got = float(np.angle(-C[0]))
     dark = T - 1.5 * tau
     expected = k * a * (dark + 2 * tau) * (dark + 2.0 * math.tan(omega * tau / 2) / omega)

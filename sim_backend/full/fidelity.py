@@ -1,0 +1,104 @@
+"""What each effect of the full engine does to the measurement: its shift of Phi_r^FC in ppm
+of G, and of each interferometer's phase, switched on alone and then all together.
+
+Baseline: every effect off (the analysis model's physics; the agreement tests show the two
+agree there). A configuration's Phi^FC = Phi_far - Phi_close of the summed fringes (the same
+atoms for every configuration, so the shifts carry no sampling noise of their own), at zero
+detuning and without the magnetic pulse (Phi_B and the compensation are common to close and
+far). ppm of G: the relative shift of Phi^FC, since G is proportional to it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from gctl.config.schema import ApparatusConfig
+from sim_backend.config import FullEngine
+from sim_backend.full.engine import FullPhysics, antithetic_normals, launch
+from sim_backend.full.truth import BuiltApparatus, draw_apparatus
+from sim_backend.state import CLOUDS
+
+EFFECTS = (
+    "rotation",
+    "gradient_tensor",
+    "finite_pulses",
+    "wavefront",
+    "apertures",
+    "real_apparatus",
+)
+OFF = {e: False for e in EFFECTS}
+
+
+@dataclass(frozen=True)
+class FidelityRow:
+    """One configuration: Phi^FC and its shift from the baseline (rad, ppm of G), and the
+    shifts of the upper and lower interferometer phases at the close position (rad)."""
+
+    effects: str
+    phi_fc_rad: float
+    shift_rad: float
+    shift_ppm_of_G: float
+    upper_shift_rad: float
+    lower_shift_rad: float
+    contrast_upper: float
+    contrast_lower: float
+
+    def as_dict(self) -> dict[str, float | str]:
+        return asdict(self)
+
+
+def _phases(
+    cfg: ApparatusConfig, full: FullEngine, built: BuiltApparatus, xi: np.ndarray
+) -> dict[str, tuple[float, float]]:
+    """(phase, contrast) per (position, cloud) of the summed fringes."""
+    fp = FullPhysics(cfg, full, built)
+    out = {}
+    for position in ("close", "far"):
+        for cloud in CLOUDS:
+            cols = fp.run(launch(cfg, cloud, xi), 1, 0.0, position)
+            f = fp.fringe(cols[:, 0], cols)
+            out[f"{position} {cloud}"] = (f.phase_rad, f.contrast)
+    return out
+
+
+def fidelity_table(
+    cfg: ApparatusConfig, base: FullEngine, n_atoms: int, seed: int, truth_seed: int
+) -> list[FidelityRow]:
+    """Baseline, each effect alone, then all (``base`` gives every other setting)."""
+    xi = antithetic_normals(np.random.default_rng(seed), n_atoms)
+    built = draw_apparatus(cfg, truth_seed)
+    configs = [("none (model physics)", OFF)]
+    configs += [(e, {**OFF, e: True}) for e in EFFECTS]
+    configs += [("all", {e: True for e in EFFECTS})]
+    rows: list[FidelityRow] = []
+    ref: dict[str, tuple[float, float]] = {}
+    for name, switches in configs:
+        full = base.model_copy(update=switches)
+        app = built if switches["real_apparatus"] else BuiltApparatus.nominal()
+        p = _phases(cfg, full, app, xi)
+        ref = ref or p
+
+        def fc(q: dict[str, tuple[float, float]]) -> float:
+            up = q["far upper"][0] - q["close upper"][0]
+            return up - (q["far lower"][0] - q["close lower"][0])
+
+        shift = _wrap(fc(p) - fc(ref))
+        rows.append(
+            FidelityRow(
+                name,
+                fc(p),
+                shift,
+                1e6 * shift / fc(ref),
+                _wrap(p["close upper"][0] - ref["close upper"][0]),
+                _wrap(p["close lower"][0] - ref["close lower"][0]),
+                p["close upper"][1],
+                p["close lower"][1],
+            )
+        )
+    return rows
+
+
+def _wrap(phi: float) -> float:
+    return float(np.angle(np.exp(1j * phi)))
