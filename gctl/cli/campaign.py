@@ -293,7 +293,9 @@ def _start_backend(stack: ExitStack, setup: _Setup, endpoint: str, tmp_dir: Path
     ):
         for v in values:
             serve += [flag, v]
-    backend = BackendProcess(serve)
+    # the full-physics engine builds its maps and tables before serving (cached on disk after)
+    full = any(o.replace(" ", "") == "engine=full" for o in setup.sim_overrides)
+    backend = BackendProcess(serve, ready_timeout_s=900.0 if full else 120.0)
     backend.start()
     stack.callback(backend.stop)
     return backend

@@ -19,6 +19,7 @@ coil's own frame is offset and tilted (rotation R: apparatus = R own + centre).
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import numpy as np
@@ -26,6 +27,7 @@ from numba import njit
 from numpy.typing import NDArray
 
 from sim_backend.full.fieldmap import _transform, chebyshev_points
+from sim_backend.full.mapcache import cached_array, key_of
 
 Array = NDArray[np.float64]
 MU0_T_M_A = 1.25663706127e-6  # vacuum permeability, CODATA 2022
@@ -115,16 +117,22 @@ class CoilMap:
         """``coil`` = (radius, length, turns per metre, current); z range in its own frame."""
         z_lo, z_hi = z_range_m
         n_seg = max(1, int(np.ceil((z_hi - z_lo) / segment_m)))
-        uw, uz = chebyshev_points(degree_w + 1), chebyshev_points(degree_z + 1)
-        rho = rho_max_m * np.sqrt(0.5 * (uw + 1.0))
-        zs = z_lo + segment_m * (np.arange(n_seg)[:, None] + 0.5 * (uz[None, :] + 1.0))
-        R, Z = np.meshgrid(rho, zs.ravel(), indexing="ij")
-        bz, br = solenoid_field(*coil, R.ravel(), Z.ravel(), panel_m)
-        Mw, Mz = _transform(degree_w + 1), _transform(degree_z + 1)
-        coef = np.empty((2, n_seg, degree_w + 1, degree_z + 1))
-        for c, v in enumerate((bz, br)):
-            vals = v.reshape(degree_w + 1, n_seg, degree_z + 1).transpose(1, 0, 2)
-            coef[c] = np.einsum("ai,ck,sik->sac", Mw, Mz, vals)
+
+        def tabulate() -> Array:
+            uw, uz = chebyshev_points(degree_w + 1), chebyshev_points(degree_z + 1)
+            rho = rho_max_m * np.sqrt(0.5 * (uw + 1.0))
+            zs = z_lo + segment_m * (np.arange(n_seg)[:, None] + 0.5 * (uz[None, :] + 1.0))
+            R, Z = np.meshgrid(rho, zs.ravel(), indexing="ij")
+            bz, br = solenoid_field(*coil, R.ravel(), Z.ravel(), panel_m)
+            Mw, Mz = _transform(degree_w + 1), _transform(degree_z + 1)
+            coef = np.empty((2, n_seg, degree_w + 1, degree_z + 1))
+            for c, v in enumerate((bz, br)):
+                vals = v.reshape(degree_w + 1, n_seg, degree_z + 1).transpose(1, 0, 2)
+                coef[c] = np.einsum("ai,ck,sik->sac", Mw, Mz, vals)
+            return coef
+
+        numbers = (*coil, rho_max_m, z_lo, z_hi, panel_m, degree_w, degree_z, segment_m)
+        coef = cached_array(key_of(numbers, sys.modules[__name__]), tabulate)
         return cls(
             np.ascontiguousarray(coef),
             rho_max_m,

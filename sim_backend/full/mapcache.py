@@ -1,4 +1,5 @@
-"""Disk cache of the full engine's gravity maps (a config I map takes ~20 s to build).
+"""Disk cache of the full engine's maps (a config I gravity map takes ~20 s to build, the
+coil maps ~10 s).
 
 ``<sha256>.npz`` under ``$GCTL_CACHE_DIR/full-maps`` (default ``~/.cache/gctl/full-maps``;
 ``GCTL_CACHE_DIR=off`` disables it, as for the analysis model's maps). The key hashes the mass
@@ -37,6 +38,28 @@ def map_key(columns: Columns, G_m3_kg_s2: float, params: tuple[float, ...]) -> s
     for module in (gravity, fieldmap):
         h.update(inspect.getsource(module).encode())
     return h.hexdigest()
+
+
+def key_of(numbers: tuple[float, ...], module: object) -> str:
+    """Key of a map given by plain numbers and the module that computes it."""
+    h = hashlib.sha256(np.array(numbers, float).tobytes())
+    h.update(inspect.getsource(module).encode())  # type: ignore[arg-type]
+    return h.hexdigest()
+
+
+def cached_array(key: str, build: Callable[[], np.ndarray]) -> np.ndarray:
+    """The array of ``key`` from the cache, else built and stored (atomically)."""
+    where = cache_dir()
+    path = where / f"{key}.npy" if where is not None else None
+    if path is not None and path.is_file():
+        return np.load(path)
+    arr = build()
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_suffix(f".{os.getpid()}.tmp.npy")
+        np.save(tmp, arr)
+        tmp.replace(path)
+    return arr
 
 
 def cached_map(key: str, build: Callable[[], FieldMap3D]) -> FieldMap3D:
