@@ -22,7 +22,15 @@ from analysis.model.montecarlo import standard_normals
 from analysis.model.trajectories import Atoms
 from gctl.config.schema import ApparatusConfig
 from sim_backend.config import Table
-from sim_backend.state import CLOUDS, N_PARAMS, OFFSETS, WIDTHS, Cloud, State, jittered_clouds
+from sim_backend.state import (
+    CLOUD_PARAMS,
+    CLOUDS,
+    N_PARAMS,
+    Cloud,
+    State,
+    jittered_clouds,
+    stencil_steps,
+)
 
 Array = NDArray[np.float64]
 
@@ -94,13 +102,8 @@ class PhaseTable:
         }
         self._terms: dict[Component, tuple[Array, Array]] = {}
         self._states: dict[State, tuple[Array, Array]] = {}
-        n = len(OFFSETS)
-        steps = [table.step_position_m] * 3 + [table.step_velocity_m_s] * 3
-        self._steps = np.array(steps * 2 + [table.step_width_rel] * len(WIDTHS))
-        self._params = {
-            "upper": [*range(n), *range(2 * n, N_PARAMS)],
-            "lower": [*range(n, 2 * n), *range(2 * n, N_PARAMS)],
-        }
+        self._steps = stencil_steps(table)
+        self._params = CLOUD_PARAMS
         self._atoms: dict[tuple[int, Cloud, int], Atoms] = {}
 
     def entry(self, state: State) -> tuple[Array, Array]:

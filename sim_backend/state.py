@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gctl.config.schema import Clouds, Coils
+from sim_backend.config import Table
 
 Array = NDArray[np.float64]
 Cloud = Literal["upper", "lower"]
@@ -19,6 +20,17 @@ CLOUDS: tuple[Cloud, Cloud] = ("upper", "lower")
 OFFSETS = ("x_m", "y_m", "z_m", "vx_m_s", "vy_m_s", "vz_m_s")
 WIDTHS = ("sigma_r_m", "sigma_z_m", "sigma_vr_m_s", "sigma_vz_m_s")
 N_PARAMS = 2 * len(OFFSETS) + len(WIDTHS)
+# the parameters that move each cloud: its own six offsets and the four common widths
+CLOUD_PARAMS: dict[str, list[int]] = {
+    "upper": [*range(len(OFFSETS)), *range(2 * len(OFFSETS), N_PARAMS)],
+    "lower": [*range(len(OFFSETS), 2 * len(OFFSETS)), *range(2 * len(OFFSETS), N_PARAMS)],
+}
+
+
+def stencil_steps(table: Table) -> Array:
+    """Finite-difference step of each of the 16 parameters (the Jacobian stencils)."""
+    one = [table.step_position_m] * 3 + [table.step_velocity_m_s] * 3
+    return np.array(one * 2 + [table.step_width_rel] * len(WIDTHS))
 
 
 @dataclass(frozen=True)

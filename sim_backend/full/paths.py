@@ -93,96 +93,34 @@ def _b2(x, c, bias, bias_p, short, short_p, short_on):  # type: ignore[no-untype
     return b[0] * b[0] + b[1] * b[1] + b[2] * b[2]
 
 
+# fmt: off
 @njit(cache=True, parallel=True)
 def arm_phases(  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    x0,
-    v0,
-    c,
-    u,
-    w,
-    q1a,
-    q2a,
-    q1b,
-    q2b,
-    w_mag,
-    on_mag,
-    n_pass,
-    use_src,
-    pull,
-    gmap,
-    gh,
-    gz0,
-    gseg,
-    use_mag,
-    bias,
-    bias_p,
-    short,
-    short_p,
-    out,
+    x0, v0, c, u, w, q1a, q2a, q1b, q2b, w_mag, on_mag, n_pass, use_src, pull, gmap, gh, gz0,
+    gseg, use_mag, bias, bias_p, short, short_p, out,
 ):
+# fmt: on
     """Per atom (rows of x0, v0: (N, 3)): the columns of ``out`` (PHI ... RDET, see module).
 
     ``q1a, q2a``: collocation rows of the first half (nodes, end); ``q1b, q2b``: second half
     (nodes, magnetic nodes, end) with the magnetic weights ``w_mag`` (per unit h) and short-coil
     flags ``on_mag``. The atoms are independent: one compiled call per atom, in parallel."""
     for i in prange(x0.shape[0]):
+        # fmt: off
         _atom(
-            i,
-            x0,
-            v0,
-            c,
-            u,
-            w,
-            q1a,
-            q2a,
-            q1b,
-            q2b,
-            w_mag,
-            on_mag,
-            n_pass,
-            use_src,
-            pull,
-            gmap,
-            gh,
-            gz0,
-            gseg,
-            use_mag,
-            bias,
-            bias_p,
-            short,
-            short_p,
-            out,
+            i, x0, v0, c, u, w, q1a, q2a, q1b, q2b, w_mag, on_mag, n_pass, use_src, pull, gmap,
+            gh, gz0, gseg, use_mag, bias, bias_p, short, short_p, out,
         )
+        # fmt: on
 
 
+# fmt: off
 @njit(cache=True, nogil=True)
 def _atom(  # type: ignore[no-untyped-def]  # pragma: no cover - compiled
-    i,
-    x0,
-    v0,
-    c,
-    u,
-    w,
-    q1a,
-    q2a,
-    q1b,
-    q2b,
-    w_mag,
-    on_mag,
-    n_pass,
-    use_src,
-    pull,
-    gmap,
-    gh,
-    gz0,
-    gseg,
-    use_mag,
-    bias,
-    bias_p,
-    short,
-    short_p,
-    out,
+    i, x0, v0, c, u, w, q1a, q2a, q1b, q2b, w_mag, on_mag, n_pass, use_src, pull, gmap, gh,
+    gz0, gseg, use_mag, bias, bias_p, short, short_p, out,
 ):
+# fmt: on
     n = u.shape[0]
     n_mag = w_mag.shape[0]
     T = c[T_S]

@@ -15,12 +15,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gctl.config.schema import ApparatusConfig, Coils
+from sim_backend import state
 from sim_backend.config import FullEngine, Table
 from sim_backend.full import paths
 from sim_backend.full.engine import FullPhysics, Launch, antithetic_normals, launch
 from sim_backend.full.pulses import Fringe
 from sim_backend.full.truth import BuiltApparatus
-from sim_backend.state import CLOUDS, N_PARAMS, OFFSETS, WIDTHS, Cloud, State, jittered_clouds
+from sim_backend.state import CLOUDS, N_PARAMS, Cloud, State
 
 Array = NDArray[np.float64]
 
@@ -38,13 +39,8 @@ class FullTable:
     ) -> None:
         self.physics = FullPhysics(truth, full, built_app)
         self.full = full
-        n = len(OFFSETS)
-        steps = [table.step_position_m] * 3 + [table.step_velocity_m_s] * 3
-        self._steps = np.array(steps * 2 + [table.step_width_rel] * len(WIDTHS))
-        self._params = {
-            "upper": [*range(n), *range(2 * n, N_PARAMS)],
-            "lower": [*range(n, 2 * n), *range(2 * n, N_PARAMS)],
-        }
+        self._steps = state.stencil_steps(table)
+        self._params = state.CLOUD_PARAMS
         self._atoms = {c: self._stencil(c, rng) for c in CLOUDS}
         self._passes: dict[tuple[object, ...], dict[Cloud, Array]] = {}
         self._states: dict[State, tuple[Array, Array, Array, Array]] = {}
@@ -59,7 +55,7 @@ class FullTable:
             for sign in (1.0, -1.0):
                 d = np.zeros(N_PARAMS)
                 d[p] = sign * self._steps[p]
-                groups.append(launch(cfg, cloud, xi, jittered_clouds(cfg.clouds, d)))
+                groups.append(launch(cfg, cloud, xi, state.jittered_clouds(cfg.clouds, d)))
         return Launch(
             np.concatenate([g.x_m for g in groups]), np.concatenate([g.v_m_s for g in groups])
         )

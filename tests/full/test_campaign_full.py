@@ -30,7 +30,7 @@ def test_campaign_on_the_full_engine(tmp_path: Path) -> None:
     assert match, done.stdout
     assert abs(float(match.group(1)) / 6.6743 - 1) < 0.02  # 800 shots: ~1e-3; full-engine
     log = read_log(out)  # effects are ~1e-4 (docs/physics.md, fidelity table)
-    assert log.n_shots == 1100 and log.run_stop is not None
+    assert log.n_shots == 1400 and log.run_stop is not None
     assert log.run_start is not None
     assert log.run_start.backend.sim_overrides[0] == "engine=full"
     record = TruthRecord.model_validate_json(truth_path(out).read_bytes())
