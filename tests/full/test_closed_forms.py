@@ -106,3 +106,50 @@ def test_earth_field_is_trace_free_and_rotation_is_the_earths() -> None:
         abs(e.omega_rad_s @ e.g_vec_m_s2 / 9.8 + 7.292115e-5 * math.sin(math.radians(43.78)))
         < 1e-15
     )
+
+
+def test_earth_gradient_phase_to_second_order_on_exact_paths() -> None:
+    """z'' = -g + Gamma z has the exact solution z0 cosh(wt) + v0 sinh(wt)/w + g (1 - cosh wt)
+    / w^2 (w^2 = Gamma); the Lagrangian is quadratic, so the HJK phase on these paths is exact.
+    Built here from those closed-form arms (Gauss-Legendre quadrature of L_a - L_b), it checks
+    the engine's integrated trajectories beyond first order (what the first-order model lacks,
+    ~Gamma T^2 of the gradient phase)."""
+    gamma = 1e-4  # s^-2, the config's limit: 30 times the Earth's
+    cfg = load_apparatus("config2", overrides=[f"environment.gravity_gradient_s2={gamma}"])
+    g, T = cfg.environment.g_m_s2, cfg.interferometer.T_s
+    m_hbar = cfg.constants.m_atom_kg / cfg.constants.hbar_J_s
+    k = cfg.k_eff_rad_m
+    vr = k / m_hbar
+    w = math.sqrt(gamma)
+    atom = launch(cfg, "upper", np.zeros((6, 1)))
+    z0, v0 = float(atom.x_m[0, 2]), float(atom.v_m_s[0, 2])
+
+    def path(z: float, v: float, t: float) -> tuple[float, float]:
+        c, s = math.cosh(w * t), math.sinh(w * t)
+        return z * c + v * s / w + g * (1 - c) / w**2, z * w * s + v * c - g * s / w
+
+    u, wq = np.polynomial.legendre.leggauss(200)
+    t = 0.5 * T * (u + 1.0)
+
+    def arm(kicks: tuple[float, float]) -> tuple[np.ndarray, float, float, float]:
+        """(L / m at the nodes of both halves, z(T), z(2T), v(2T-)), kicks at 0 and T."""
+        zT, vT = path(z0, v0 + kicks[0], T)
+        z2, v2 = path(zT, vT + kicks[1], T)
+        first = np.array([path(z0, v0 + kicks[0], x) for x in t])
+        second = np.array([path(zT, vT + kicks[1], x) for x in t])
+        zv = np.concatenate([first, second])
+        lag = 0.5 * zv[:, 1] ** 2 - g * zv[:, 0] + 0.5 * gamma * zv[:, 0] ** 2
+        return lag, zT, z2, v2
+
+    la, zaT, za2, va2 = arm((vr, -vr))
+    lb, zbT, zb2, vb2 = arm((0.0, vr))
+    action = 0.5 * T * float(np.concatenate([wq, wq]) @ (la - lb))
+    laser = k * z0 - k * zaT - k * zbT + k * zb2
+    pbar = 0.5 * m_hbar * (va2 + vb2) - 0.5 * k
+    total = m_hbar * action + laser + pbar * (zb2 - za2)
+    reference = total - (-k * g * T**2)  # the engine reports the phase beyond k g T^2
+    first_order = k * gamma * T**2 * (z0 + (v0 + 0.5 * vr) * T - 7.0 / 12.0 * g * T**2)
+    got = FullPhysics(cfg, only(), BuiltApparatus.nominal()).run(atom, 1)[0, 0]
+    print(f"first order {first_order:.9f}, exact {reference:.9f}, engine {got:.9f}")
+    assert abs(reference - first_order) > 1e-6 * abs(first_order)  # second order resolved
+    assert abs(got - reference) < 1e-2 * abs(reference - first_order)
