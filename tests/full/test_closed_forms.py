@@ -152,4 +152,6 @@ def test_earth_gradient_phase_to_second_order_on_exact_paths() -> None:
     got = FullPhysics(cfg, only(), BuiltApparatus.nominal()).run(atom, 1)[0, 0]
     print(f"first order {first_order:.9f}, exact {reference:.9f}, engine {got:.9f}")
     assert abs(reference - first_order) > 1e-6 * abs(first_order)  # second order resolved
-    assert abs(got - reference) < 1e-2 * abs(reference - first_order)
+    # (the phase is stationary in the paths: an error e of the arms costs ~e^2, so a 10 % error
+    # of the integrated deviation shows as 1 % of the second-order term)
+    assert abs(got - reference) < 1e-3 * abs(reference - first_order)
