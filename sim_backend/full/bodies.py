@@ -62,8 +62,8 @@ def expand(source: SourceMass, position: MassPosition) -> Cylinders:
                     sign * el.density_kg_m3 * rel,
                 ]
             )
-    a = np.array(rows).T
-    cyl = Cylinders(*a, gradient_rel_m=np.zeros((a.shape[1], 3)))  # type: ignore[call-arg]
+    x, y, z, r_in, r_out, h, rho = np.array(rows).T
+    cyl = Cylinders(x, y, z, r_in, r_out, h, rho, np.zeros((len(x), 3)))
     if source.origin == "barycenter":
         mass = expand_nominal_mass(source)
         c = [float(np.sum(mass * v) / np.sum(mass)) for v in (cyl.x_m, cyl.y_m, cyl.z_m)]

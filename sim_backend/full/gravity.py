@@ -133,5 +133,6 @@ def potential(columns: Columns, G_m3_kg_s2: float, x_m: Array, y_m: Array, z_m: 
     pts = [np.ascontiguousarray(np.broadcast_to(a, shape), float).ravel() for a in (x_m, y_m, z_m)]
     out = np.empty(pts[0].shape)
     c = columns
-    _potential(*pts, c.x_m, c.y_m, c.l0_kg_m, c.l1_kg_m2, c.z1_m, c.z2_m, c.zc_m, G_m3_kg_s2, out)
+    cols = (c.x_m, c.y_m, c.l0_kg_m, c.l1_kg_m2, c.z1_m, c.z2_m, c.zc_m)
+    _potential(pts[0], pts[1], pts[2], *cols, G_m3_kg_s2, out)
     return out.reshape(shape)

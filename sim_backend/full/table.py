@@ -64,19 +64,21 @@ class FullTable:
         """Engine output per cloud of ("position", k, pos), ("dk", k, nu) or ("coils", k, c)."""
         hit = self._passes.get(key)
         if hit is None:
-            kind, k_sign, arg = key
+            kind, k_sign_obj, arg = key
+            k_sign = int(k_sign_obj)  # type: ignore[call-overload]
             run = self.physics.run
             hit = {}
             for cloud in CLOUDS:
                 atoms = self._atoms[cloud]
                 if kind == "position":
-                    hit[cloud] = run(atoms, k_sign, 0.0, position=str(arg))  # type: ignore[arg-type]
+                    hit[cloud] = run(atoms, k_sign, 0.0, position=str(arg))
                 elif kind == "dk":
-                    out = run(atoms, k_sign, float(arg))[:, paths.PHI]  # type: ignore[arg-type]
-                    hit[cloud] = out - run(atoms, k_sign, 0.0)[:, paths.PHI]  # type: ignore[arg-type]
+                    detuning_hz = float(arg)  # type: ignore[arg-type]
+                    out = run(atoms, k_sign, detuning_hz)[:, paths.PHI]
+                    hit[cloud] = out - run(atoms, k_sign, 0.0)[:, paths.PHI]
                 else:
                     coils = arg if isinstance(arg, Coils) else None
-                    hit[cloud] = run(atoms, k_sign, 0.0, coils=coils)[:, paths.PHI_B]  # type: ignore[arg-type]
+                    hit[cloud] = run(atoms, k_sign, 0.0, coils=coils)[:, paths.PHI_B]
             self._passes[key] = hit
         return hit
 
