@@ -42,8 +42,18 @@ def test_campaign_on_the_full_engine(tmp_path: Path) -> None:
 
 
 def test_backend_serve_writes_its_truth_where_it_runs(tmp_path: Path) -> None:
-    """--truth-out: a remote rig seals its own truth record (here refused on a bad seed and
-    written for a good one, before serving)."""
+    """--truth-out: a remote rig seals its own truth record before serving (and a bad seed is
+    one line, exit 2)."""
+    from gctl.backend_process import BackendProcess
+    from gctl.protocol.transport import free_tcp_endpoint
+
+    out = tmp_path / "rig.truth.json"
+    serve = ["--listen", free_tcp_endpoint(), "--preset", "config2", "--truth-seed", "3"]
+    serve += ["--truth-out", str(out), *FULL[4:]]
+    with BackendProcess(serve, ready_timeout_s=600.0):
+        record = TruthRecord.model_validate_json(out.read_bytes())
+    assert record.truth_seed == 3 and record.drawn is not None
+    assert (out.stat().st_mode & 0o777) == 0o600
     bad = subprocess.run(
         [GCTL, "backend", "serve", "--truth-seed", "-1", "--sim-set", "engine=full"],
         capture_output=True,
