@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from conftest import MODEL_PHYSICS, only
+from full_settings import MODEL_PHYSICS, only
 
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.trajectories import Atoms

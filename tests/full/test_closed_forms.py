@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from conftest import only
+from full_settings import only
 
 from gctl.config.loader import load_apparatus
 from sim_backend.full.earth import earth_field

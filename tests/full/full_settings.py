@@ -1,4 +1,5 @@
-"""Shared settings of the full-engine tests."""
+"""Shared settings of the full-engine tests (imported by name: pytest puts this folder on
+sys.path)."""
 
 from __future__ import annotations
 
