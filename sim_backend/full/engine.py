@@ -10,8 +10,9 @@ does not integrate the source mass again:
     compensation (k, detuning):    Earth-only paths with dk minus the same at dk = 0
     magnetic (k, coils):           phi_B on Earth-only paths
 
-The compensation pass leaves out the coupling of dk with the source mass: dk moves the arms by
-hbar dk T / m ~ 1e-9 m, whose source-mass phase is below 1e-12 rad.
+The compensation pass leaves out the coupling of dk with the source mass: the dk laser phase
+on the arms the source mass deflected, dk . delta_src(T), about 2e-9 rad per MHz of detuning
+(4e-8 rad of Phi_r^FC at the campaign's 17 MHz, 3e-8 of it: tests/full/test_agreement.py).
 """
 
 from __future__ import annotations

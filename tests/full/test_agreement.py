@@ -80,3 +80,24 @@ def test_single_particle_and_cloud_means_agree_and_the_rest_is_second_order(
     # the terms are real second-order physics, 1e-8 to 1e-6 of Phi
     for term in (pull, cross, earth2):
         assert 1e-9 * abs(full) < abs(term) < 1e-6 * abs(full)
+
+
+@pytest.mark.parametrize("k_sign", [1, -1])
+def test_k_reversal_and_compensation_agree(k_sign: int) -> None:
+    """Both k directions with a 1 MHz compensation step, nominal centres; the table's split of
+    the dk pass (on source-free arms) leaves out dk . delta_src(T), ~2e-9 rad per MHz."""
+    cfg, nu = _config("config2"), 1e6
+    fp = FullPhysics(cfg, MODEL_PHYSICS, BuiltApparatus.nominal())
+    m = ApparatusModel(cfg).for_k_sign(k_sign)
+    full, split, model = [], [], []
+    for cloud in ("upper", "lower"):
+        a = launch(cfg, cloud, np.zeros((6, 1)))
+        full.append(fp.run(a, k_sign, nu, "close")[0, 0])
+        comp = fp.run(a, k_sign, nu)[0, 0] - fp.run(a, k_sign, 0.0)[0, 0]
+        split.append(fp.run(a, k_sign, 0.0, "close")[0, 0] + comp)
+        atoms = _as_model_atoms(a)
+        phi = m.gravity_phase_rad(atoms, "close") + m.compensation_phase_rad(atoms, nu)
+        model.append(float(phi[0]))
+    grad = [x[0] - x[1] for x in (full, split, model)]
+    assert abs(grad[0] / grad[2] - 1) < 1e-6
+    assert abs(grad[0] - grad[1]) < 3e-9 * nu / 1e6
