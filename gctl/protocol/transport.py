@@ -32,7 +32,9 @@ def session_config(
     lease_ms: int | None = None,
     config_file: Path | str | None = None,
 ) -> zenoh.Config:
-    """Peer-mode config with only the given endpoints. ``lease_ms`` (on the node whose
+    """Config with only the given endpoints: a peer, or a client when it only connects (it
+    reaches the others through the node it joins; access control holds for client faces, and
+    peers behind one router do not reach each other). ``lease_ms`` (on the node whose
     liveliness others watch) bounds how long a hung node keeps its token. ``config_file``: a
     Zenoh JSON5 file (e.g. ``transport/auth/usrpwd`` and ``access_control``, docs/reliability.md)
     the settings above are applied on top of; ValueError names a file Zenoh refuses."""
@@ -45,7 +47,7 @@ def session_config(
             raise ValueError(f"cannot read Zenoh config {config_file}: {exc.strerror}") from None
         except zenoh.ZError as exc:
             raise ValueError(f"Zenoh config {config_file}: {' '.join(str(exc).split())}") from None
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", '"client"' if connect and not listen else '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in listen]))
