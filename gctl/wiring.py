@@ -42,6 +42,7 @@ def analysis_ports(
     return Ports(predictor, live)
 
 
-def zenoh_rig(session: zenoh.Session, plan: CampaignPlan) -> RigClient:
-    """The rig of ``plan`` over Zenoh, shot triggers waiting ``plan.shot_timeout()``."""
-    return RigClient(session, plan.rig, {SHOT.name: plan.shot_timeout()})
+def zenoh_rig(session: zenoh.Session, plan: CampaignPlan, run_id: str | None = None) -> RigClient:
+    """The rig of ``plan`` over Zenoh, shot triggers waiting ``plan.shot_timeout()``; with
+    ``run_id``, under that run's lease of the rig (released by ``close()``)."""
+    return RigClient(session, plan.rig, {SHOT.name: plan.shot_timeout()}, run_id=run_id)

@@ -331,8 +331,10 @@ def run_campaign(args: argparse.Namespace) -> int:
             )
         except ValueError as exc:
             raise UserError(str(exc)) from None
+        rig = zenoh_rig(session, plan, run_id)  # holds the rig's lease from prepare() on
+        stack.callback(rig.close)
         campaign = Campaign(
-            zenoh_rig(session, plan),
+            rig,
             plan,
             setup.cfg,
             ports,

@@ -8,7 +8,10 @@ a thermometer, a tiltmeter) and writes ``read``; or ``ShotDriver`` and writes ``
 ``DriverNode`` does the rest: the command, limits and readback queryables
 (``gctl.protocol.server.DeviceServer``), limit checks before anything is applied, the state
 publications (also the readback when the node starts, so followers learn a restarted device's
-state), refusal of repeated shot ids, a liveliness token, logging, and a clean shutdown.
+state), the rig lease (gctl.protocol.lease: while a run holds it, only that run may command),
+refusal of repeated shot ids (within one lease: a new holder starts a fresh ordering, so no
+trigger can wedge the rig beyond its run), the ``/info`` reply naming the node, a liveliness
+token, logging, and a clean shutdown.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import sys
 import threading
 from abc import ABC, abstractmethod
 from collections.abc import Callable, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any, ClassVar, Generic
 
@@ -28,6 +32,7 @@ from gctl.backend_process import READY
 from gctl.limits import Limits
 from gctl.protocol.devices import REGISTRY, SHOT, DeviceSpec, Kind, R, S
 from gctl.protocol.keys import check_name, node_key, shots_key
+from gctl.protocol.lease import LeaseTable
 from gctl.protocol.messages import Message, ShotResult, ShotTrigger
 from gctl.protocol.server import DeviceFaultError, DeviceServer, DeviceStateError
 from gctl.protocol.transport import session_config
@@ -93,22 +98,25 @@ class ShotDriver(Driver):
 
 
 class _Served:
-    """One driver behind one DeviceServer: the handler the server calls."""
+    """One driver behind one DeviceServer of node ``node``: the handler the server calls."""
 
-    def __init__(self, session: zenoh.Session, rig: str, driver: Driver) -> None:
+    def __init__(
+        self, session: zenoh.Session, rig: str, node: str, driver: Driver, lease: LeaseTable
+    ) -> None:
         self.driver = driver
+        self._lease = lease
+        self._shot_scope: str | None = None  # the lease holder the last shot id belongs to
         self._last_shot_id = -1
         self._lock = threading.Lock()
         spec = driver.spec
+        serve = partial(DeviceServer, session, rig, spec, node=node, lease=lease)
         if isinstance(driver, SettingsDriver):
-            self.server = DeviceServer(
-                session, rig, spec, self._apply, driver.limits, readback=self.read
-            )
+            self.server = serve(self._apply, driver.limits, readback=self.read)
         elif isinstance(driver, SensorDriver):
-            self.server = DeviceServer(session, rig, spec, None, readback=self.read)
+            self.server = serve(None, readback=self.read)
         else:
             assert isinstance(driver, ShotDriver)
-            self.server = DeviceServer(session, rig, spec, self._shoot, None, shots_key(rig))
+            self.server = serve(self._shoot, None, shots_key(rig))
 
     def _checked_fault(self) -> None:
         fault = self.driver.fault()
@@ -141,6 +149,9 @@ class _Served:
         driver = self.driver
         assert isinstance(driver, ShotDriver)
         with self._lock:
+            holder = self._lease.holder
+            if holder != self._shot_scope:  # a new run: its own shot id ordering
+                self._shot_scope, self._last_shot_id = holder, -1
             if trigger.shot_id <= self._last_shot_id:
                 raise DeviceStateError(
                     f"shot_id {trigger.shot_id} not above the last one ({self._last_shot_id})"
@@ -194,10 +205,11 @@ class DriverNode:
         served: list[_Served] = []
         try:
             with zenoh.open(node_session_config(listen, connect, config_file)) as session:
+                lease = LeaseTable(session, self.rig)
                 try:
                     for driver in self.drivers:
                         driver.start(session, self.rig)
-                        served.append(_Served(session, self.rig, driver))
+                        served.append(_Served(session, self.rig, self.name, driver, lease))
                     for s in served:
                         if isinstance(s.driver, SettingsDriver | SensorDriver):
                             s.server.publish(s.read())
@@ -217,6 +229,7 @@ class DriverNode:
                 finally:
                     for s in served:
                         s.server.close()
+                    lease.close()
         finally:
             for driver in self.drivers:
                 try:

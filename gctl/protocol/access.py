@@ -2,7 +2,7 @@
 
 Four roles (docs/reliability.md, "Access control"):
 - ``rig``: the rig's own nodes (backend, ``gctl driver serve``). Serves the device keys
-  (``cmd``, ``limits``, ``state`` readback, ``node``), publishes states and shots, declares node
+  (``cmd``, ``limits``, ``state`` readback, ``info``), publishes states and shots, declares node
   tokens, follows states (a split shot device) and watches the lease.
 - ``sequencer``: queries the device keys, serves the operator control key, holds the lease
   token, subscribes to every publication and watches the node tokens.
@@ -46,7 +46,7 @@ def _rule(rule_id: str, messages: list[str], flows: list[str], keys: list[str]) 
 def access_control(rig: str) -> dict[str, Any]:
     """The ``access_control`` config of ``rig``'s listening node (default deny)."""
     base = f"{PREFIX}/{check_name(rig)}"
-    served = [f"{base}/*/cmd", f"{base}/*/limits", f"{base}/*/state", f"{base}/*/node"]
+    served = [f"{base}/*/cmd", f"{base}/*/limits", f"{base}/*/state", f"{base}/*/info"]
     published = [f"{base}/*/state", f"{base}/shots"]
     nodes, lease, control = [f"{base}/node/*"], [f"{base}/lease/*"], [f"{base}/control"]
     everything = [f"{base}/**"]

@@ -6,10 +6,19 @@ validate raises ``BadReplyError``. ``request`` returns a
 ``Pending`` at once so that several shot triggers can be in flight. Devices are ``DeviceSpec``s
 (gctl.protocol.devices): a request is typed by its spec, ``command(RAMAN, settings)`` returns
 ``RamanSettings``; timeouts are the specs' ``timeout_s``.
+
+Only the rig's own nodes count: every query asks every matching queryable (``QueryTarget.ALL``,
+no consolidation) and each reply's ``replier_id`` must be the node registered for the device by
+``wait_ready`` (from the ``/info`` queries; exactly one node per device). More than one reply,
+or one from another node, raises ``ForgedReplyError`` and its data is never returned. A client
+made with a ``run_id`` holds the rig's lease (gctl.protocol.lease) from its first
+``wait_ready`` and sends the run id as the attachment of every query. Only the loss of a
+registered node's liveliness token counts as a lost node (``watch_nodes``).
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, Generic
@@ -22,12 +31,22 @@ from gctl.protocol.devices import REGISTRY, DeviceSpec, L, R, S
 from gctl.protocol.keys import (
     PREFIX,
     check_name,
+    info_key,
+    info_wildcard,
     limits_key,
+    node_key,
     node_wildcard,
     state_key,
     state_wildcard,
 )
-from gctl.protocol.messages import Empty, ErrorReply, M
+from gctl.protocol.lease import Lease, RigBusyError, holder_message
+from gctl.protocol.messages import Empty, ErrorReply, M, NodeInfo, oversized, quote
+
+log = logging.getLogger(__name__)
+ASK_ALL: dict[str, Any] = {
+    "target": zenoh.QueryTarget.ALL,
+    "consolidation": zenoh.ConsolidationMode.NONE,
+}
 
 
 class NoReplyError(RigError, RuntimeError):
@@ -36,6 +55,10 @@ class NoReplyError(RigError, RuntimeError):
 
 class BadReplyError(RigError, RuntimeError):
     """The device answered with a message that does not validate."""
+
+
+class ForgedReplyError(BadReplyError):
+    """A reply from a node other than the one registered for the device, or several replies."""
 
 
 class RequestError(RigError, RuntimeError):
@@ -48,32 +71,70 @@ class RequestError(RigError, RuntimeError):
         self.error = error
 
 
-class Pending(Generic[M]):
-    """A query in flight; ``result()`` waits for its reply."""
+def replier(reply: zenoh.Reply) -> str | None:
+    """The Zenoh id of the session that sent ``reply`` (None: made locally, e.g. a timeout)."""
+    rid = reply.replier_id
+    return str(rid.zid) if rid is not None else None
 
-    def __init__(self, device: str, handler: zenoh.Handler[zenoh.Reply], reply_type: type[M]):
+
+def drain(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply]:
+    """Every reply of a query, until it is finished (or timed out)."""
+    replies = []
+    while True:
+        try:
+            replies.append(handler.recv())
+        except zenoh.ZError:
+            return replies
+
+
+def parse_replies(
+    device: str, replies: list[zenoh.Reply], reply_type: type[M], node: str | None = None
+) -> M:
+    """The one reply of a query, validated; ``node``: the Zenoh id of the only session allowed
+    to answer (None: any one, but only one). Raises the errors of the module docstring."""
+    if not replies:
+        raise NoReplyError(f"{device}: no device answered")
+    reply = replies[0]
+    if len(replies) > 1 or (node is not None and replier(reply) not in (None, node)):
+        who = ", ".join(str(replier(r)) for r in replies)
+        raise ForgedReplyError(
+            f"{device}: reply from {who}, not only the rig's node {node}; its data is not used"
+        )
+    if reply.ok is not None:
+        too_large = oversized(len(reply.ok.payload), f"{device} reply")
+        if too_large:
+            raise BadReplyError(too_large)
+        try:
+            return reply_type.model_validate_json(reply.ok.payload.to_bytes())
+        except ValidationError as exc:
+            name = reply_type.__name__
+            raise BadReplyError(f"{device}: invalid {name} reply: {quote(str(exc))}") from None
+    assert reply.err is not None
+    text = reply.err.payload.to_bytes()[: 4 * 1024]
+    try:
+        error = ErrorReply.model_validate_json(text)
+    except ValidationError:
+        raise NoReplyError(f"{device}: {quote(text.decode(errors='replace'))}") from None
+    raise RequestError(device, error)
+
+
+class Pending(Generic[M]):
+    """A query in flight; ``result()`` waits for its replies (``parse_replies``)."""
+
+    def __init__(
+        self,
+        device: str,
+        handler: zenoh.Handler[zenoh.Reply],
+        reply_type: type[M],
+        node: str | None = None,
+    ):
         self._device = device
         self._handler = handler
         self._reply_type = reply_type
+        self._node = node
 
     def result(self) -> M:
-        try:
-            reply = self._handler.recv()
-        except zenoh.ZError:
-            raise NoReplyError(f"{self._device}: no device answered") from None
-        if reply.ok is not None:
-            try:
-                return self._reply_type.model_validate_json(reply.ok.payload.to_bytes())
-            except ValidationError as exc:
-                name = self._reply_type.__name__
-                raise BadReplyError(f"{self._device}: invalid {name} reply: {exc}") from None
-        assert reply.err is not None
-        text = reply.err.payload.to_bytes()
-        try:
-            error = ErrorReply.model_validate_json(text)
-        except ValidationError:
-            raise NoReplyError(f"{self._device}: {text.decode(errors='replace')}") from None
-        raise RequestError(self._device, error)
+        return parse_replies(self._device, drain(self._handler), self._reply_type, self._node)
 
 
 def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
@@ -84,7 +145,8 @@ def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
 class RigClient:
     """Queries the devices of one rig: every device registered when it is made (or
     ``devices``). Holds one querier per device (declared once); ``timeouts_s`` overrides the
-    specs' timeouts by device name (e.g. the sequencer's shot timeout)."""
+    specs' timeouts by device name (e.g. the sequencer's shot timeout). ``run_id``: hold the
+    rig's lease for that run (``close()`` releases it)."""
 
     def __init__(
         self,
@@ -92,10 +154,15 @@ class RigClient:
         rig: str,
         timeouts_s: Mapping[str, float] | None = None,
         devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None,
+        run_id: str | None = None,
     ) -> None:
         self.rig = rig
         self._session = session
         self.devices = tuple(REGISTRY if devices is None else devices)
+        self.run_id = run_id
+        self._lease = Lease(session, rig, run_id) if run_id is not None else None
+        self._repliers: dict[str, str] = {}  # device -> Zenoh id of the node serving it
+        self.nodes: set[str] = set()  # liveliness token keys of the registered nodes
         timeouts_s = timeouts_s or {}
         block = zenoh.CongestionControl.BLOCK
         self._queriers = {
@@ -103,14 +170,17 @@ class RigClient:
                 request_key(rig, d),
                 timeout=timeouts_s.get(d.name, d.timeout_s),
                 congestion_control=block,
+                **ASK_ALL,
             )
             for d in self.devices
         }
 
     def request(self, spec: DeviceSpec[S, R, L], message: S) -> Pending[R]:
         """Send a command (or a sensor's readback query, ``message`` = Empty()) at once."""
-        handler = self._queriers[spec.name].get(payload=message.model_dump_json())
-        return Pending(spec.name, handler, spec.readback)
+        handler = self._queriers[spec.name].get(
+            payload=message.model_dump_json(), attachment=self.run_id
+        )
+        return Pending(spec.name, handler, spec.readback, self._repliers.get(spec.name))
 
     def command(self, spec: DeviceSpec[S, R, L], message: S) -> R:
         """Send a command and wait for the acknowledgement (the applied settings)."""
@@ -119,8 +189,7 @@ class RigClient:
     def read(self, spec: DeviceSpec[S, R, L]) -> R:
         """The device's readback: the settings it holds, or a sensor's reading now."""
         if spec.kind == "sensor":
-            handler = self._queriers[spec.name].get(payload=Empty().model_dump_json())
-            return Pending(spec.name, handler, spec.readback).result()
+            return self.request(spec, Empty()).result()  # type: ignore[arg-type]
         return self._get(spec.name, state_key(self.rig, spec.name), spec.timeout_s, spec.readback)
 
     def limits(self, spec: DeviceSpec[S, R, L], timeout_s: float = 5.0) -> L:
@@ -131,39 +200,101 @@ class RigClient:
         handler = self._session.get(
             key,
             payload=Empty().model_dump_json(),
+            attachment=self.run_id,
             timeout=timeout_s,
             congestion_control=zenoh.CongestionControl.BLOCK,
+            **ASK_ALL,
         )
-        return Pending(device, handler, reply_type).result()
+        return Pending(device, handler, reply_type, self._repliers.get(device)).result()
 
     def wait_ready(
         self, devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None, timeout_s: float = 10.0
     ) -> None:
-        """Wait until every device (default: all of this client's) is served; NoReplyError
-        names the ones no node serves."""
+        """Wait until every device (default: all of this client's) is served by exactly one
+        node (registered: only its replies count from now on) that sees this client's lease.
+        NoReplyError names what is missing; ForgedReplyError a device two nodes serve;
+        RigBusyError the run holding the rig."""
         deadline = time.monotonic() + timeout_s
-        missing = [d.name for d in (self.devices if devices is None else devices)]
-        while missing:
+        specs = list(self.devices if devices is None else devices)
+        missing = [d.name for d in specs]
+        while True:
             missing = [d for d in missing if not self._queriers[d].matching_status.matching]
-            if missing and time.monotonic() > deadline:
-                raise NoReplyError(f"rig {self.rig!r}: no node serves {', '.join(missing)}")
-            if missing:
-                time.sleep(0.02)
+            problem = f"no node serves {', '.join(missing)}" if missing else self._register(specs)
+            if problem is None:
+                return
+            if time.monotonic() > deadline:
+                raise NoReplyError(f"rig {self.rig!r}: {problem}")
+            time.sleep(0.02)
+
+    def _register(self, specs: list[DeviceSpec[Any, Any, Any]]) -> str | None:
+        """Register the node of each device from its ``/info`` reply (None: done; else what
+        is missing yet)."""
+        if self._lease is not None:
+            self._lease.acquire()
+        handler = self._session.get(
+            info_wildcard(self.rig),
+            payload=Empty().model_dump_json(),
+            attachment=self.run_id,
+            timeout=2.0,
+            **ASK_ALL,
+        )
+        answers: dict[str, list[zenoh.Reply]] = {}
+        for reply in drain(handler):
+            if reply.ok is not None:
+                answers.setdefault(str(reply.ok.key_expr).split("/")[2], []).append(reply)
+        found: dict[str, tuple[str | None, NodeInfo]] = {}
+        for spec in specs:
+            replies = answers.get(spec.name, [])
+            if not replies:
+                return f"no node answers {info_key(self.rig, spec.name)}"
+            info = parse_replies(spec.name, replies, NodeInfo)
+            if self.run_id is not None and info.lease != self.run_id:
+                if info.lease is not None:
+                    raise RigBusyError(holder_message(self.rig, info.lease))
+                return f"node {info.node} has not seen the lease of run {self.run_id} yet"
+            found[spec.name] = (replier(replies[0]), info)
+        for device, (zid, info) in found.items():
+            if zid is not None:
+                self._repliers[device] = zid
+            self.nodes.add(node_key(self.rig, info.node))
+        return None
+
+    def close(self) -> None:
+        """Release the lease and the queriers."""
+        if self._lease is not None:
+            self._lease.release()
+        for querier in self._queriers.values():
+            querier.undeclare()
 
     def subscribe_states(self, on_state: Callable[[str, bytes], None]) -> zenoh.Subscriber[None]:
-        """``on_state(device, payload)`` for every device state publication of the rig."""
+        """``on_state(device, payload)`` for every device state publication of the rig (one
+        larger than the message limit is dropped, with a log line)."""
 
         def handler(sample: zenoh.Sample) -> None:
-            on_state(str(sample.key_expr).split("/")[2], sample.payload.to_bytes())
+            device = str(sample.key_expr).split("/")[2]
+            too_large = oversized(len(sample.payload), f"{device} state publication")
+            if too_large:
+                log.warning("%s", too_large)
+                return
+            on_state(device, sample.payload.to_bytes())
 
         return self._session.declare_subscriber(state_wildcard(self.rig), handler)
 
-    def watch_nodes(self, on_lost: Callable[[str], None]) -> zenoh.Subscriber[None]:
-        """``on_lost(token key)`` whenever a node's liveliness token of the rig goes away."""
+    def watch_nodes(
+        self, on_lost: Callable[[str], None], on_other: Callable[[str], None] | None = None
+    ) -> zenoh.Subscriber[None]:
+        """``on_lost(token key)`` whenever the liveliness token of a registered node (one
+        serving a device at ``wait_ready``) goes away; ``on_other(token key)`` for any other
+        token under the rig's node keys."""
 
         def handler(sample: zenoh.Sample) -> None:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                on_lost(str(sample.key_expr))
+            if sample.kind != zenoh.SampleKind.DELETE:
+                return
+            key = str(sample.key_expr)
+            if key in self.nodes:
+                on_lost(key)
+            elif on_other is not None:
+                on_other(key)
 
         return self._session.liveliness().declare_subscriber(
             node_wildcard(self.rig), handler, history=True

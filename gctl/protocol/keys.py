@@ -4,8 +4,11 @@ gctl/<rig>/<device>/cmd      queryable: a command in, the applied settings or an
 gctl/<rig>/<device>/limits   queryable: the device's limits (empty query payload)
 gctl/<rig>/<device>/state    publication: the settings after every applied command; queryable:
                              the readback (a sensor's reading)
+gctl/<rig>/<device>/info     queryable: the node serving the device and the lease holder
 gctl/<rig>/shots             publication: every shot result
 gctl/<rig>/node/<name>       liveliness token of each running node
+gctl/<rig>/lease/<run_id>    liveliness token of the run holding the rig (one at a time)
+gctl/<rig>/control           queryable of the running sequencer: pause, continue, stop
 
 ``<device>`` is a registered device (gctl.protocol.devices).
 """
@@ -44,6 +47,15 @@ def state_key(rig: str, device: str) -> str:
     return _device(rig, device, "state")
 
 
+def info_key(rig: str, device: str) -> str:
+    return _device(rig, device, "info")
+
+
+def info_wildcard(rig: str) -> str:
+    """Every device's info queryable."""
+    return f"{PREFIX}/{check_name(rig)}/*/info"
+
+
 def state_wildcard(rig: str) -> str:
     """Every device's state publications."""
     return f"{PREFIX}/{check_name(rig)}/*/state"
@@ -60,3 +72,16 @@ def node_key(rig: str, node: str) -> str:
 def node_wildcard(rig: str) -> str:
     """Every node token of a rig."""
     return f"{PREFIX}/{check_name(rig)}/node/*"
+
+
+def lease_key(rig: str, run_id: str) -> str:
+    return f"{PREFIX}/{check_name(rig)}/lease/{check_name(run_id, 'run id')}"
+
+
+def lease_wildcard(rig: str) -> str:
+    """Every lease token of a rig (at most one is honoured: the first the nodes saw)."""
+    return f"{PREFIX}/{check_name(rig)}/lease/*"
+
+
+def control_key(rig: str) -> str:
+    return f"{PREFIX}/{check_name(rig)}/control"

@@ -14,6 +14,8 @@ from pydantic import BaseModel, ConfigDict, Field
 SCHEMA_VERSION = 1
 KSign = Literal[1, -1]
 MAX_SHOT_ID = 2**63 - 1  # logged as int64
+MAX_PAYLOAD_BYTES = 64 * 1024  # every message is far smaller; larger ones are refused unread
+QUOTE_CHARS = 200  # error replies and log lines quote at most this much of what they got
 Finite = Annotated[float, Field(allow_inf_nan=False)]
 
 
@@ -26,6 +28,19 @@ class Message(BaseModel):
 
 
 M = TypeVar("M", bound=Message)
+
+
+def quote(text: str, limit: int = QUOTE_CHARS) -> str:
+    """``text`` cut to ``limit`` characters (saying how long it was): for error replies and log
+    lines about input nobody vouches for."""
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
+def oversized(n_bytes: int, what: str) -> str | None:
+    """Why a payload of ``n_bytes`` is refused unread (None: it is not too large)."""
+    if n_bytes <= MAX_PAYLOAD_BYTES:
+        return None
+    return f"{what}: payload of {n_bytes} bytes refused (limit {MAX_PAYLOAD_BYTES})"
 
 
 class RamanSettings(Message):
@@ -93,3 +108,26 @@ class ErrorReply(Message):
 
 class Empty(Message):
     """A request with no arguments (limits queries)."""
+
+
+class NodeInfo(Message):
+    """Reply on ``gctl/<rig>/<device>/info``: the node serving the device and the run holding
+    the rig's lease (None: no lease). The sequencer registers the replier of each device."""
+
+    node: str = Field(min_length=1, max_length=64)
+    lease: str | None = Field(default=None, max_length=64)
+
+
+class ControlRequest(Message):
+    """An operator's request on ``gctl/<rig>/control``; ``name`` is who says they ask."""
+
+    action: Literal["pause", "continue", "stop", "status"]
+    name: str = Field(min_length=1, max_length=64)
+
+
+class ControlReply(Message):
+    """The sequencer's answer: the run, its state when the request arrived, what it will do."""
+
+    run_id: str
+    state: str
+    message: str

@@ -7,6 +7,12 @@ and turns every failure into an ``ErrorReply``: ``invalid`` (bad message), ``lim
 ``state`` (DeviceStateError), ``internal`` (DeviceFaultError or anything else). Applied settings are
 published on the state key *before* the reply goes out, so a node that follows the publications
 (a split shot device) has them before the sequencer can trigger the next shot.
+
+What a node accepts is bounded: a payload above ``MAX_PAYLOAD_BYTES`` is refused unread, and
+error replies and log lines quote at most ``QUOTE_CHARS`` of what was sent. With a ``lease``
+(gctl.protocol.lease) a command from a run other than the holder (the query's attachment) is
+refused with code ``state`` naming the holder. With a ``node`` name, ``/info`` answers who serves
+the device and who holds the lease (the sequencer registers that replier).
 """
 
 from __future__ import annotations
@@ -22,8 +28,9 @@ from gctl.config.loader import format_validation_error
 from gctl.errors import GctlError
 from gctl.limits import LimitError, Limits
 from gctl.protocol.devices import DeviceSpec
-from gctl.protocol.keys import cmd_key, limits_key, state_key
-from gctl.protocol.messages import Empty, ErrorReply, Message
+from gctl.protocol.keys import cmd_key, info_key, limits_key, state_key
+from gctl.protocol.lease import LeaseTable
+from gctl.protocol.messages import Empty, ErrorReply, Message, NodeInfo, oversized, quote
 
 log = logging.getLogger(__name__)
 
@@ -34,6 +41,19 @@ class DeviceStateError(GctlError, RuntimeError):
 
 class DeviceFaultError(GctlError, RuntimeError):
     """The device reported a fault (e.g. an instrument error queue entry)."""
+
+
+def _finalized(callback: Callable[[zenoh.Query], None]) -> Callable[[zenoh.Query], None]:
+    """``callback``, then the query finished at once: the querier asks every queryable and
+    waits for each one's end (a query kept alive, e.g. by a logged traceback, would hold it)."""
+
+    def serve(query: zenoh.Query) -> None:
+        try:
+            callback(query)
+        finally:
+            query.drop()
+
+    return serve
 
 
 class DeviceServer:
@@ -51,9 +71,14 @@ class DeviceServer:
         limits: Limits | None = None,
         publish_key: str | None = None,
         readback: Callable[[], Message] | None = None,
+        *,
+        node: str | None = None,
+        lease: LeaseTable | None = None,
     ) -> None:
         device = spec.name
         self.device = device
+        self.node = node
+        self.lease = lease
         self._request_type = spec.settings
         self._handler = handler
         self._readback = readback
@@ -66,15 +91,20 @@ class DeviceServer:
         if handler is not None:
             assert self._request_type is not None, f"{device} takes no commands"
             self._queryables.append(
-                session.declare_queryable(cmd_key(rig, device), self._on_command)
+                session.declare_queryable(cmd_key(rig, device), _finalized(self._on_command))
             )
         if limits is not None:
             self._queryables.append(
-                session.declare_queryable(limits_key(rig, device), self._on_limits)
+                session.declare_queryable(limits_key(rig, device), _finalized(self._on_limits))
             )
         if readback is not None:
             self._queryables.append(
-                session.declare_queryable(state_key(rig, device), self._on_readback)
+                session.declare_queryable(state_key(rig, device), _finalized(self._on_readback))
+            )
+        self._info_key = info_key(rig, device)  # the reply's key (the query's is a wildcard)
+        if node is not None:
+            self._queryables.append(
+                session.declare_queryable(self._info_key, _finalized(self._on_info))
             )
 
     def publish(self, message: Message) -> None:
@@ -87,9 +117,27 @@ class DeviceServer:
         self._queryables.clear()
         self._publisher.undeclare()
 
+    def _payload(self, query: zenoh.Query) -> bytes | None:
+        """The query's payload, or None after refusing one that is too large."""
+        if query.payload is None:
+            return b""
+        too_large = oversized(len(query.payload), self.device)
+        if too_large:
+            self._error(query, "invalid", too_large)
+            return None
+        return query.payload.to_bytes()
+
     def _on_command(self, query: zenoh.Query) -> None:
-        payload = query.payload.to_bytes() if query.payload is not None else b""
         assert self._request_type is not None and self._handler is not None
+        if self.lease is not None:
+            run_id = query.attachment.to_string() if query.attachment is not None else None
+            refusal = self.lease.refusal(run_id)
+            if refusal:
+                self._error(query, "state", refusal)
+                return
+        payload = self._payload(query)
+        if payload is None:
+            return
         try:
             request = self._request_type.model_validate_json(payload)
         except ValidationError as exc:
@@ -116,7 +164,9 @@ class DeviceServer:
         query.reply(query.key_expr, data)
 
     def _empty_query(self, query: zenoh.Query) -> bool:
-        payload = query.payload.to_bytes() if query.payload is not None else b""
+        payload = self._payload(query)
+        if payload is None:
+            return False
         try:
             Empty.model_validate_json(payload or b"{}")
         except ValidationError as exc:
@@ -128,6 +178,12 @@ class DeviceServer:
         if self._empty_query(query):
             assert self._limits_json is not None
             query.reply(query.key_expr, self._limits_json)
+
+    def _on_info(self, query: zenoh.Query) -> None:
+        if self._empty_query(query):
+            assert self.node is not None
+            holder = self.lease.holder if self.lease is not None else None
+            query.reply(self._info_key, NodeInfo(node=self.node, lease=holder).model_dump_json())
 
     def _on_readback(self, query: zenoh.Query) -> None:
         if not self._empty_query(query):
@@ -142,6 +198,7 @@ class DeviceServer:
         query.reply(query.key_expr, data)
 
     def _error(self, query: zenoh.Query, code: str, message: str, limit: str | None = None) -> None:
+        message = quote(message)
         log.warning("%s: refused (%s): %s", self.device, code, message)
         reply = ErrorReply.model_validate({"code": code, "message": message, "limit": limit})
         query.reply_err(reply.model_dump_json())

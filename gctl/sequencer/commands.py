@@ -55,7 +55,7 @@ class DeviceCommands:
         except RequestError as exc:
             self.log_error(device, settings, exc.error, str(exc))
             raise
-        except NoReplyError as exc:
+        except (NoReplyError, BadReplyError) as exc:  # BadReplyError: e.g. a forged reply
             self.log_error(device, settings, None, str(exc))
             raise
         self._write(records.device_topic(device, "ack"), ack)

@@ -1,7 +1,8 @@
 """Pause, resume and stop of a run, at shot boundaries (the states: gctl.sequencer.states).
 
 A pause comes from the operator (``request_pause``, ended by ``request_resume``) or from the rig:
-a request without reply, or a lost liveliness token (``on_node_lost``). A rig pause waits until
+a request without reply, or a lost liveliness token of a node serving the run's devices
+(``on_node_lost``; other tokens only log an event, ``on_other_token_lost``). A rig pause waits until
 every device is served again, at most ``resume_timeout_s`` (then FaultError; 0: a fault at once).
 Either pause ends with the commanded settings forgotten (``forget_settings``), so that every
 setting is commanded again before the next shot (a restarted driver holds defaults, the operator
@@ -81,6 +82,11 @@ class PauseControl:
     def on_node_lost(self, node: str) -> None:
         """A liveliness token gone: a lost node."""
         self.lost.append(node)
+
+    def on_other_token_lost(self, token: str) -> None:
+        """A token gone that is no node serving a device of the run (e.g. a monitor's): logged,
+        no pause."""
+        self._event("info", f"liveliness token {token} gone (not a node of the rig); no pause")
 
     def wait_for_rig(self, reason: str) -> None:
         """Pause until every device is served again (FaultError after resume_timeout_s)."""

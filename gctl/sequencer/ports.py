@@ -58,8 +58,11 @@ class Rig(Protocol):
         """Call ``on_state(device, payload)`` for every device state publication."""
         ...
 
-    def watch_nodes(self, on_lost: Callable[[str], None]) -> Subscription:
-        """Call ``on_lost(node)`` whenever a node of the rig goes away."""
+    def watch_nodes(
+        self, on_lost: Callable[[str], None], on_other: Callable[[str], None] | None = None
+    ) -> Subscription:
+        """Call ``on_lost(node)`` whenever a node serving the rig's devices goes away, and
+        ``on_other(token)`` when another liveliness token under the rig's node keys does."""
         ...
 
 

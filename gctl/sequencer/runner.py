@@ -27,9 +27,9 @@ from pydantic import ValidationError
 
 from gctl import records
 from gctl.config.schema import ApparatusConfig
-from gctl.errors import FitError, UserError
+from gctl.errors import FitError, RigError, UserError
 from gctl.logfile import CampaignLog
-from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
+from gctl.protocol.client import BadReplyError, ForgedReplyError, NoReplyError, RequestError
 from gctl.protocol.devices import RAMAN, SHOT
 from gctl.protocol.messages import CoilSettings, Message, RamanSettings, ShotResult, ShotTrigger
 from gctl.recorder import Recorder
@@ -132,7 +132,7 @@ class Sequencer:
             problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
             if problems:
                 raise PlanError("plan refused by the rig's limits: " + "; ".join(problems))
-        except (PlanError, NoReplyError, RequestError, BadReplyError) as exc:
+        except (PlanError, RigError) as exc:  # RigBusyError: another run holds the rig
             self.machine.to("failed", str(exc))
             raise
         self.live.warm()
@@ -147,7 +147,7 @@ class Sequencer:
         outcome = Outcome("completed", "", 0)
         self.machine.to("running", "plan validated")
         state_sub = self.rig.subscribe_states(self._on_state)
-        node_sub = self.rig.watch_nodes(self.pauses.on_node_lost)
+        node_sub = self.rig.watch_nodes(self.pauses.on_node_lost, self.pauses.on_other_token_lost)
         try:
             self._execute(outcome)
         except (FaultError, RequestError, BadReplyError, NoReplyError, FitError) as exc:
@@ -275,6 +275,9 @@ class Sequencer:
                 missed.append(k)
                 lost = lost or str(exc)
                 self.commands.log_error("shot", trigger, None, str(exc))
+            except ForgedReplyError as exc:  # kept out of /shots; the run faults
+                self.commands.log_error("shot", trigger, None, str(exc))
+                raise
 
         sent = 0
         for k in left:

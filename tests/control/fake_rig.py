@@ -109,6 +109,25 @@ def shot(query):
     query.reply(query.key_expr, json.dumps(result))
 
 
+leases = {}  # run ids of the live lease tokens, in the order seen: the first holds the rig
+
+
+def on_lease(sample):
+    run_id = str(sample.key_expr).rsplit("/", 1)[1]
+    if sample.kind == zenoh.SampleKind.PUT:
+        leases.setdefault(run_id, None)
+    else:
+        leases.pop(run_id, None)
+
+
+def info_of(device):
+    def handle(query):
+        info = {"schema_version": 1, "node": "fake_rig", "lease": next(iter(leases), None)}
+        query.reply(f"gctl/{RIG}/{device}/info", json.dumps(info))
+
+    return handle
+
+
 def main():
     conf = zenoh.Config()
     conf.insert_json5("mode", '"peer"')
@@ -118,7 +137,12 @@ def main():
     stop = threading.Event()
     signal.signal(signal.SIGTERM, lambda *_: stop.set())
     with zenoh.open(conf) as session:
-        keep = [session.declare_queryable(f"gctl/{RIG}/shot/cmd", shot)]
+        keep = [
+            session.liveliness().declare_subscriber(f"gctl/{RIG}/lease/*", on_lease, history=True),
+            session.declare_queryable(f"gctl/{RIG}/shot/cmd", shot),
+        ]
+        for device in ("raman", "source_mass", "coils", "shot"):
+            keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/info", info_of(device)))
         for device in ("raman", "source_mass", "coils"):
             keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/cmd", command(device)))
             keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/limits", limits_of(device)))

@@ -15,6 +15,7 @@ from gctl.protocol.client import BadReplyError, NoReplyError, RequestError, RigC
 from gctl.protocol.messages import (
     CoilSettings,
     ErrorReply,
+    NodeInfo,
     RamanSettings,
     ShotResult,
     ShotTrigger,
@@ -137,8 +138,8 @@ def test_request_reply_in_process() -> None:
 
     with open_session(listen=[free_tcp_endpoint()]) as session:
         servers = [
-            DeviceServer(session, "t", devices.RAMAN, apply_raman, limits),
-            DeviceServer(session, "t", devices.SHOT, shoot, None, keys.shots_key("t")),
+            DeviceServer(session, "t", devices.RAMAN, apply_raman, limits, node="n"),
+            DeviceServer(session, "t", devices.SHOT, shoot, None, keys.shots_key("t"), node="n"),
         ]
         rig = RigClient(session, "t")
         rig.wait_ready([devices.RAMAN, devices.SHOT], timeout_s=5)
@@ -182,10 +183,14 @@ def test_invalid_reply_is_a_bad_reply() -> None:
     def junk(query: zenoh.Query) -> None:
         query.reply(query.key_expr, '{"schema_version": 1, "shot_id": -1}')
 
+    def info(query: zenoh.Query) -> None:
+        query.reply(keys.info_key("j", "shot"), NodeInfo(node="junk").model_dump_json())
+
     with open_session() as session:
         queryable = session.declare_queryable(keys.cmd_key("j", "shot"), junk)
+        served_by = session.declare_queryable(keys.info_key("j", "shot"), info)
         rig = RigClient(session, "j")
         rig.wait_ready([devices.SHOT], timeout_s=5)
         with pytest.raises(BadReplyError, match="invalid ShotResult reply"):
             rig.command(devices.SHOT, ShotTrigger(shot_id=1))
-        del queryable
+        del queryable, served_by

@@ -45,6 +45,12 @@ def main():
             session.declare_queryable(
                 f"gctl/{rig}/coils/limits", lambda q: q.reply(q.key_expr, json.dumps(LIMITS))
             ),
+            session.declare_queryable(
+                f"gctl/{rig}/coils/info",
+                lambda q: q.reply(
+                    f"gctl/{rig}/coils/info", json.dumps({"schema_version": 1, "node": "broken"})
+                ),
+            ),
         ]
         print("ready", flush=True)
         while not stop.wait(0.1):

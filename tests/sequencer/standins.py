@@ -105,7 +105,9 @@ class StandInRig:
         self.on_state = on_state
         return Unsubscribe()
 
-    def watch_nodes(self, on_lost: Callable[[str], None]) -> Unsubscribe:
+    def watch_nodes(
+        self, on_lost: Callable[[str], None], on_other: Callable[[str], None] | None = None
+    ) -> Unsubscribe:
         return Unsubscribe()
 
     def detunings(self, position: str) -> list[float]:
