@@ -6,8 +6,12 @@ The end-of-run analysis is analysis.campaign (the same as ``gctl analyze LOG``);
 bar's running estimate is the same reduction on the blocks so far (analysis.live).
 
 Without ``--connect`` it starts the simulated instrument as a child process on a free loopback
-port and stops it on every exit path. Ctrl-C, SIGTERM and SIGHUP stop after the shots in flight
-and close the log.
+port and stops it on every exit path, with per-run credentials and access rules
+(gctl.protocol.access: only the rig serves and publishes, only the sequencer commands); the
+operator's and the monitor's credentials are written beside the log (``LOG.operator.json5``,
+``LOG.monitor.json5``, 0600, removed at the end) and the endpoint is printed on stderr. Ctrl-C,
+SIGTERM and SIGHUP stop after the shots in flight and close the log; so does ``gctl campaign
+stop`` (``pause`` and ``continue`` likewise act at shot boundaries: gctl.sequencer.control).
 """
 
 from __future__ import annotations
@@ -38,6 +42,7 @@ if TYPE_CHECKING:
     from gctl.backend_process import BackendProcess
     from gctl.config.schema import ApparatusConfig
     from gctl.logfile import CampaignLog
+    from gctl.protocol.access import RunCredentials
     from gctl.sequencer.plan import CampaignPlan
     from gctl.sequencer.runner import Outcome
 
@@ -96,6 +101,22 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     run.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_json_option(run)
     run.set_defaults(func=run_campaign)
+    for action, what in (
+        ("pause", "pause the running campaign after the shots in flight"),
+        ("continue", "continue a paused campaign (every setting is applied again first)"),
+        ("stop", "stop the running campaign after the shots in flight (the log is finalized)"),
+        ("status", "show the state of the running campaign"),
+    ):
+        control = sub.add_parser(action, help=what, description=what[0].upper() + what[1:] + ".")
+        control.add_argument("--connect", metavar="ENDPOINT", required=True)
+        control.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
+        control.add_argument(
+            "--zenoh-config",
+            metavar="FILE.json5",
+            help="the operator's credentials (an embedded run writes LOG.operator.json5)",
+        )
+        control.add_argument("--name", help="who asks, for the run's log (default: $USER)")
+        control.set_defaults(func=run_control, action=action)
     show = sub.add_parser("default-plan", help="print the shipped default plan (TOML)")
     show.set_defaults(func=lambda _args: print(_default_plan(), end="") or 0)
 
@@ -244,15 +265,18 @@ def _simulator_record(overrides: list[str]) -> dict[str, Any]:
         raise UserError(str(exc)) from None
 
 
-def _start_backend(stack: ExitStack, setup: _Setup, endpoint: str, tmp_dir: Path) -> BackendProcess:
-    """The embedded simulator: the logged apparatus config plus the truth overrides."""
+def _start_backend(
+    stack: ExitStack, setup: _Setup, endpoint: str, tmp_dir: Path, rig_config: Path
+) -> BackendProcess:
+    """The embedded simulator: the logged apparatus config plus the truth overrides, with the
+    run's access rules (``rig_config``)."""
     from gctl.backend_process import BackendProcess
     from gctl.config.loader import to_toml
 
     cfg_file = tmp_dir / "apparatus.toml"
     cfg_file.write_text(to_toml(setup.cfg), "utf-8")
     serve = ["--rig", setup.plan.rig, "--listen", endpoint, "--seed", str(setup.noise_seed)]
-    serve += ["--config", str(cfg_file)]
+    serve += ["--config", str(cfg_file), "--zenoh-config", str(rig_config)]
     for flag, values in (
         ("--truth-set", setup.truth_overrides),
         ("--sim-set", setup.sim_overrides),
@@ -273,14 +297,18 @@ def run_campaign(args: argparse.Namespace) -> int:
     from analysis.model.cache import ModelCache
     from gctl import records
     from gctl.backend_process import BackendError
+    from gctl.protocol.access import RunCredentials
     from gctl.protocol.transport import check_endpoint, free_tcp_endpoint, open_session
     from gctl.sequencer.campaign import Campaign, new_run_id
+    from gctl.sequencer.control import ControlServer
     from gctl.sequencer.plan import SHOT_TIMEOUT_MARGIN_S
     from gctl.truth import digest, new_truth, seal
     from gctl.wiring import analysis_ports, zenoh_rig
 
     if args.connect and (args.truth_set or args.sim_set or args.seed is not None):
         raise UserError("--truth-set, --sim-set and --seed apply to the embedded simulator only")
+    if args.zenoh_config and not args.connect:
+        raise UserError("--zenoh-config applies with --connect (an embedded run makes its own)")
     try:
         endpoint = check_endpoint(args.connect) if args.connect else free_tcp_endpoint()
     except ValueError as exc:
@@ -314,9 +342,13 @@ def run_campaign(args: argparse.Namespace) -> int:
     models = ModelCache()  # one model for the predictor, the live and the end-of-run analysis
     with ExitStack() as stack:
         backend = None
+        zenoh_config = args.zenoh_config
         if not args.connect:
             tmp_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="gctl-")))
-            backend = _start_backend(stack, setup, endpoint, tmp_dir)
+            creds = RunCredentials.create(tmp_dir, plan.rig)
+            backend = _start_backend(stack, setup, endpoint, tmp_dir, creds.listener)
+            zenoh_config = creds.config("sequencer")
+            _share_credentials(stack, creds, setup.out, endpoint)
         ports = analysis_ports(plan, setup.cfg, settings, models)
         for position in ("close", "far"):  # build the model while the backend warms up
             ports.predictor.delta_nu0_hz(position)
@@ -327,7 +359,7 @@ def run_campaign(args: argparse.Namespace) -> int:
                 raise UserError(str(exc)) from None
         try:
             session = stack.enter_context(
-                open_session(connect=[endpoint], config_file=args.zenoh_config)
+                open_session(connect=[endpoint], config_file=zenoh_config)
             )
         except ValueError as exc:
             raise UserError(str(exc)) from None
@@ -365,13 +397,51 @@ def run_campaign(args: argparse.Namespace) -> int:
                 bar.set_postfix_str(note, refresh=False)
 
         campaign.progress = progress
+        control = ControlServer(session, campaign)
         with _StopOnSignals(stop) as signals:
-            outcome = campaign.run(setup.out)
+            try:
+                outcome = campaign.run(setup.out)
+            finally:
+                control.close()
         bar.close()
     status = _report(args, setup.out, outcome, settings, models)
     if status == 130 and signals.received is not None:
         return 128 + signals.received  # the shell's convention: 143 for SIGTERM, 129 for SIGHUP
     return status
+
+
+def _share_credentials(stack: ExitStack, creds: RunCredentials, out: Path, endpoint: str) -> None:
+    """The operator's and the monitor's credentials beside the log for this run (0600, removed
+    at its end); where they are and the endpoint, on stderr."""
+    from gctl.protocol.access import write_client_config
+
+    for role in ("operator", "monitor"):
+        path = out.with_name(f"{out.name}.{role}.json5")
+        path.unlink(missing_ok=True)  # a stale one from a crashed run of the same log name
+        write_client_config(path, role, creds.passwords[role])
+        stack.callback(path.unlink, missing_ok=True)
+        print(f"gctl: {role}: --connect {endpoint} --zenoh-config {path}", file=sys.stderr)
+
+
+def run_control(args: argparse.Namespace) -> int:
+    """``gctl campaign pause|continue|stop|status``: the running campaign's answer, one line."""
+    import getpass
+
+    from gctl.protocol.keys import check_name
+    from gctl.protocol.transport import check_endpoint, open_session
+    from gctl.sequencer.control import send_control
+
+    try:
+        rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
+        name = (args.name or getpass.getuser())[:64]
+        with open_session(connect=[endpoint], config_file=args.zenoh_config) as session:
+            reply = send_control(session, rig, args.action, name)
+    except (ValueError, UserError) as exc:  # a bad name or endpoint; no campaign answering
+        raise UserError(str(exc).splitlines()[0]) from None
+    except Exception as exc:  # zenoh.ZError: nothing listens there, or refused credentials
+        raise UserError(f"cannot reach {args.connect}: {' '.join(str(exc).split())}") from None
+    print(f"{args.action}: {reply.message} (run {reply.run_id}, was {reply.state})")
+    return 0
 
 
 def _analysis_settings(args: argparse.Namespace) -> AnalysisSettings:

@@ -63,13 +63,13 @@ def access_control(rig: str) -> dict[str, Any]:
         _rule("rig-leased", ["liveliness_token"], _OUT, lease),
         # sequencer: command the devices, hold the lease, serve the control key, watch
         _rule("seq-command", ["query"], _IN, served),
-        _rule("seq-answered", ["reply"], _OUT, served),
+        _rule("seq-answered", ["reply", "declare_queryable"], _OUT, served),  # + matching
         _rule("seq-lease", ["liveliness_token"], _IN, lease),
         _rule("seq-control", ["declare_queryable", "reply"], _IN, control),
         _rule("seq-controlled", ["query"], _OUT, control),
         # operator: the control key only
         _rule("op-control", ["query"], _IN, control),
-        _rule("op-answered", ["reply"], _OUT, control),
+        _rule("op-answered", ["reply", "declare_queryable"], _OUT, control),
         # sequencer and monitor: receive every publication and token of the rig
         _rule("watch", watch, _IN, everything),
         _rule("watched", ["put", "liveliness_token"], _OUT, everything),

@@ -119,6 +119,10 @@ class Sequencer:
     def request_resume(self) -> None:
         self.pauses.request_resume()
 
+    def log_event(self, kind: records.EventKind, message: str) -> None:
+        """Log a run event (e.g. an operator's request); only while the run records."""
+        self._event(kind, message)
+
     # ---------------------------------------------------------------- before the run
     def prepare(self, timeout_s: float = 30.0) -> schedule.PlanCost:
         """Wait for the devices, fetch limits, check the plan (PlanError lists every problem);
