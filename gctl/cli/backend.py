@@ -6,6 +6,7 @@ The simulator is imported only when this command runs: nothing else in gctl load
 from __future__ import annotations
 
 import argparse
+import sys
 from typing import TYPE_CHECKING
 
 from gctl.cli.common import (
@@ -16,7 +17,7 @@ from gctl.cli.common import (
     print_json,
 )
 from gctl.protocol.keys import check_name
-from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
+from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint, check_listen_security
 
 if TYPE_CHECKING:
     from gctl.conformance import Check
@@ -74,11 +75,31 @@ def add_node_options(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="Zenoh JSON5 config (authentication, access control; docs/reliability.md)",
     )
+    add_insecure_option(parser)
     parser.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
         help="stop when stdin closes (a parent process holding the pipe has exited)",
     )
+
+
+def add_insecure_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow listening beyond loopback without authentication (warns)",
+    )
+
+
+def checked_listen(args: argparse.Namespace, listen: list[str]) -> list[str]:
+    """``listen``, refused (UserError) beyond loopback without authentication or --insecure."""
+    try:
+        warning = check_listen_security(listen, args.zenoh_config, args.insecure)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if warning:
+        print(warning, file=sys.stderr)
+    return listen
 
 
 def add_sim_options(parser: argparse.ArgumentParser) -> None:
@@ -106,7 +127,7 @@ def node_endpoints(args: argparse.Namespace) -> tuple[str, list[str], list[str]]
         connect = [check_endpoint(args.connect)] if args.connect else []
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    return rig, listen, connect
+    return rig, checked_listen(args, listen), connect
 
 
 def parse_devices(text: str | None) -> list[str]:

@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 
+from gctl.cli.backend import add_insecure_option, checked_listen
 from gctl.cli.common import UserError
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint, session_config
 
@@ -41,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:  # type: ignore[ty
         help="Zenoh config applied under gctl's endpoints and mode: the lab's usrpwd dictionary "
         "and access_control rules (docs/reliability.md, docs/deployment.md)",
     )
+    add_insecure_option(p)
     p.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
@@ -57,6 +59,7 @@ def run_router(args: argparse.Namespace) -> int:
         conf = session_config(listen=listen, config_file=args.zenoh_config)
     except ValueError as exc:
         raise UserError(str(exc)) from None
+    checked_listen(args, listen)
     conf.insert_json5("mode", '"router"')
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):

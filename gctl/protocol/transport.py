@@ -75,6 +75,45 @@ def open_session(
         session.close()
 
 
+_LOOPBACK = ("127.", "localhost", "[::1]", "::1")
+
+
+def is_loopback(endpoint: str) -> bool:
+    """Whether ``endpoint`` listens on this host only."""
+    host = check_endpoint(endpoint).split("/", 1)[1].rsplit(":", 1)[0]
+    return host.startswith(_LOOPBACK)
+
+
+def authenticates(config_file: Path | str | None) -> bool:
+    """Whether a listening node with this Zenoh config checks who joins: a usrpwd dictionary,
+    or TLS with client certificates (mTLS)."""
+    if config_file is None:
+        return False
+    conf = session_config(config_file=config_file)
+    dictionary = json.loads(conf.get_json("transport/auth/usrpwd/dictionary_file"))
+    return bool(dictionary) or json.loads(conf.get_json("transport/link/tls/enable_mtls")) is True
+
+
+def check_listen_security(
+    listen: Sequence[str], config_file: Path | str | None, insecure: bool
+) -> str | None:
+    """Refuse (ValueError, one line) to listen beyond loopback without authentication unless
+    ``insecure``; returns the warning to print when it is insecure on purpose."""
+    exposed = [e for e in listen if not is_loopback(e)]
+    if not exposed or authenticates(config_file):
+        return None
+    if not insecure:
+        raise ValueError(
+            f"listening on {', '.join(exposed)} (beyond this host) needs authentication: give "
+            "--zenoh-config with transport/auth/usrpwd or mTLS (docs/reliability.md), or "
+            "--insecure"
+        )
+    return (
+        f"gctl: warning: listening on {', '.join(exposed)} WITHOUT authentication (--insecure): "
+        "anyone who reaches it can command the rig or forge its data"
+    )
+
+
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:
     """A TCP endpoint on a port that was free a moment ago (the listener should bind it soon)."""
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
