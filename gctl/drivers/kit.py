@@ -105,7 +105,7 @@ class _Served:
     ) -> None:
         self.driver = driver
         self._lease = lease
-        self._shot_scope: str | None = None  # the lease holder the last shot id belongs to
+        self._shot_scope = 0  # the lease generation the last shot id belongs to
         self._last_shot_id = -1
         self._lock = threading.Lock()
         spec = driver.spec
@@ -149,9 +149,9 @@ class _Served:
         driver = self.driver
         assert isinstance(driver, ShotDriver)
         with self._lock:
-            holder = self._lease.holder
-            if holder != self._shot_scope:  # a new run: its own shot id ordering
-                self._shot_scope, self._last_shot_id = holder, -1
+            generation = self._lease.generation
+            if generation != self._shot_scope:  # a new holder (or none): a fresh ordering
+                self._shot_scope, self._last_shot_id = generation, -1
             if trigger.shot_id <= self._last_shot_id:
                 raise DeviceStateError(
                     f"shot_id {trigger.shot_id} not above the last one ({self._last_shot_id})"

@@ -58,10 +58,12 @@ class Lease:
 
 
 class LeaseTable:
-    """A node's side: which run holds the rig now (``holder``; None: nobody)."""
+    """A node's side: which run holds the rig now (``holder``; None: nobody). ``generation``
+    counts the changes of holder (a node's shot id ordering starts afresh with each)."""
 
     def __init__(self, session: zenoh.Session, rig: str) -> None:
         self.rig = rig
+        self.generation = 0
         self._alive: dict[str, None] = {}  # run ids in the order their tokens were seen
         self._lock = threading.Lock()
         self._sub = session.liveliness().declare_subscriber(
@@ -86,7 +88,10 @@ class LeaseTable:
     def _on_sample(self, sample: zenoh.Sample) -> None:
         run_id = str(sample.key_expr).rsplit("/", 1)[1]
         with self._lock:
+            before = next(iter(self._alive), None)
             if sample.kind == zenoh.SampleKind.PUT:
                 self._alive.setdefault(run_id, None)
             else:
                 self._alive.pop(run_id, None)
+            if next(iter(self._alive), None) != before:
+                self.generation += 1

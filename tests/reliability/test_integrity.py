@@ -80,6 +80,10 @@ def start_embedded(tmp_path: Path, total: int) -> tuple[subprocess.Popen[str], s
         if line.startswith(("gctl: operator:", "gctl: monitor:")):
             words = line.split()
             found[words[1].rstrip(":")] = (words[3], Path(words[5]))
+    line = ""
+    while not line.startswith("plan:"):  # printed once prepared: the rig is up
+        line = proc.stderr.readline()
+        assert line, "the campaign exited before its plan summary"
     endpoint = found["operator"][0]
     return proc, endpoint, found["operator"][1], found["monitor"][1]
 
