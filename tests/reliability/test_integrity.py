@@ -225,3 +225,23 @@ def test_one_campaign_per_rig(tmp_path: Path) -> None:
     assert first.returncode == 130, stderr
     assert json.loads(stdout)["status"] == "interrupted"
     assert check.returncode == 0, check.stdout + check.stderr
+
+
+def test_listening_beyond_loopback_needs_authentication() -> None:
+    """backend serve, driver serve and the router refuse 0.0.0.0 without usrpwd in one line,
+    exit 2; --insecure starts with a warning."""
+    for command in (["backend", "serve"], ["driver", "serve", "sim:coils"], ["router"]):
+        done = gctl([*command, "--listen", "tcp/0.0.0.0:1"], timeout=60)
+        assert done.returncode == 2, done.stderr
+        assert done.stderr.count("\n") == 1 and "needs authentication" in done.stderr
+    router = subprocess.Popen(
+        [*GCTL, "router", "--listen", free_tcp_endpoint("0.0.0.0"), "--insecure"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert router.stdout is not None and router.stdout.readline().startswith("gctl-router ready")
+    router.terminate()
+    _out, err = router.communicate(timeout=20)
+    assert "WITHOUT authentication (--insecure)" in err
