@@ -19,7 +19,7 @@ import zenoh
 from pydantic import ValidationError
 
 from gctl.protocol.keys import state_key
-from gctl.protocol.messages import Empty, Message
+from gctl.protocol.messages import Empty, Message, oversized
 
 log = logging.getLogger(__name__)
 
@@ -73,7 +73,10 @@ class StateMirror:
 
     def _on_sample(self, sample: zenoh.Sample) -> None:
         device = str(sample.key_expr).split("/")[2]
-        if device in self._types:
+        too_large = oversized(len(sample.payload), f"{device} state publication")
+        if too_large:
+            log.warning("%s", too_large)
+        elif device in self._types:
             self._store(device, sample.payload.to_bytes())
 
     def _poll(self) -> None:
@@ -83,6 +86,8 @@ class StateMirror:
                     state_key(self._rig, device), payload=Empty().model_dump_json(), timeout=1.0
                 )
                 for reply in replies:
-                    if reply.ok is not None and device not in self._values:
+                    if reply.ok is None or oversized(len(reply.ok.payload), device):
+                        continue
+                    if device not in self._values:
                         self._store(device, reply.ok.payload.to_bytes())
             self._stop.wait(self._poll_s)
