@@ -58,8 +58,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument(
         "--timeout", type=float, default=10.0, help="seconds to wait for the devices (default 10)"
     )
-    add_json_option(check)
+    add_check_options(check)
     check.set_defaults(func=run_check)
+
+
+def add_check_options(parser: argparse.ArgumentParser) -> None:
+    """--zenoh-config (e.g. the sequencer's credentials on a rig with access control), --json."""
+    parser.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh JSON5 config of the checking session (usrpwd credentials allowed to command)",
+    )
+    add_json_option(parser)
 
 
 def add_node_options(parser: argparse.ArgumentParser) -> None:
@@ -184,7 +194,7 @@ def run_check(args: argparse.Namespace) -> int:
 
     try:
         rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
-        with open_session(connect=[endpoint]) as session:
+        with open_session(connect=[endpoint], config_file=args.zenoh_config) as session:
             results = check_rig(session, rig, args.timeout)
     except Exception as exc:  # zenoh.ZError when nothing listens there
         raise UserError(f"cannot check {args.connect}: {exc}") from None

@@ -12,6 +12,7 @@ import argparse
 import importlib
 
 from gctl.cli.backend import (
+    add_check_options,
     add_node_options,
     add_sim_options,
     node_endpoints,
@@ -19,7 +20,7 @@ from gctl.cli.backend import (
     serve_node,
     sim_node_from_args,
 )
-from gctl.cli.common import UserError, add_json_option
+from gctl.cli.common import UserError
 from gctl.protocol.devices import REGISTRY
 from gctl.protocol.keys import check_name
 from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
@@ -61,7 +62,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument(
         "--timeout", type=float, default=10.0, help="seconds to wait for the device (default 10)"
     )
-    add_json_option(check)
+    add_check_options(check)
     check.set_defaults(func=run_check)
 
 
@@ -104,7 +105,7 @@ def run_check(args: argparse.Namespace) -> int:
     spec = REGISTRY.get(args.device)  # UnknownDeviceError (a UserError) lists the devices
     try:
         rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
-        with open_session(connect=[endpoint]) as session:
+        with open_session(connect=[endpoint], config_file=args.zenoh_config) as session:
             results = check_device(session, rig, spec, args.timeout)
     except Exception as exc:  # zenoh.ZError when nothing listens there
         raise UserError(f"cannot check {args.connect}: {exc}") from None

@@ -10,7 +10,8 @@ acknowledged (gctl.protocol.echo). ``rig_limits`` fetches the limits the plan is
 against. ``read_sensors`` reads the registered read-only devices that are read at that moment
 (``DeviceSpec.read_every``: per block or after every shot) and logs each reading on
 /<device>/reading; a failed read is logged on /errors and the run goes on (a sensor node that
-leaves is noticed by its liveliness token, like any node).
+leaves is noticed by its liveliness token, like any node), unless another node answered it
+(``ForgedReplyError``: logged and raised, the run faults).
 """
 
 from __future__ import annotations
@@ -20,7 +21,7 @@ from typing import Any
 
 from gctl import records
 from gctl.limits import Limits
-from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
+from gctl.protocol.client import BadReplyError, ForgedReplyError, NoReplyError, RequestError
 from gctl.protocol.devices import DeviceSpec, L, R, ReadEvery, S
 from gctl.protocol.echo import echo_mismatches
 from gctl.protocol.messages import Empty, Message, ShotResult, ShotTrigger
@@ -87,6 +88,8 @@ class DeviceCommands:
             except (NoReplyError, BadReplyError, RequestError) as exc:
                 error = exc.error if isinstance(exc, RequestError) else None
                 self.log_error(spec.name, Empty(), error, str(exc))
+                if isinstance(exc, ForgedReplyError):
+                    raise  # not the rig's node: a fault, not a missed reading
                 continue
             self._write(records.device_topic(spec.name, "reading"), reading)
 
