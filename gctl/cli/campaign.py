@@ -343,12 +343,12 @@ def run_campaign(args: argparse.Namespace) -> int:
     with ExitStack() as stack:
         backend = None
         zenoh_config = args.zenoh_config
+        creds = None
         if not args.connect:
             tmp_dir = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="gctl-")))
             creds = RunCredentials.create(tmp_dir, plan.rig)
             backend = _start_backend(stack, setup, endpoint, tmp_dir, creds.listener)
             zenoh_config = creds.config("sequencer")
-            _share_credentials(stack, creds, setup.out, endpoint)
         ports = analysis_ports(plan, setup.cfg, settings, models)
         for position in ("close", "far"):  # build the model while the backend warms up
             ports.predictor.delta_nu0_hz(position)
@@ -380,6 +380,8 @@ def run_campaign(args: argparse.Namespace) -> int:
         plan_cost = campaign.prepare()
         for line in plan_cost.summary_lines():
             print(line, file=sys.stderr)
+        if creds is not None:  # after the prepare: a refused plan stays one line
+            _share_credentials(stack, creds, setup.out, endpoint)
         bar = tqdm(
             total=plan_cost.n_shots,
             initial=campaign.n_shots,

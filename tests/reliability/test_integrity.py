@@ -67,7 +67,7 @@ def logged(path: Path, topic: str) -> list[dict]:
 
 def start_embedded(tmp_path: Path, total: int) -> tuple[subprocess.Popen[str], str, Path, Path]:
     """``gctl campaign run`` with its embedded rig; (process, endpoint, operator's and monitor's
-    credentials) from the lines it prints on stderr."""
+    credentials) from the lines it prints on stderr once prepared."""
     plan = write_plan(tmp_path, total=total)
     argv = [*GCTL, "campaign", "run", str(plan), "--out", str(tmp_path / "run.mcap"), *RUN]
     argv += FAST_SIM
@@ -80,10 +80,6 @@ def start_embedded(tmp_path: Path, total: int) -> tuple[subprocess.Popen[str], s
         if line.startswith(("gctl: operator:", "gctl: monitor:")):
             words = line.split()
             found[words[1].rstrip(":")] = (words[3], Path(words[5]))
-    line = ""
-    while not line.startswith("plan:"):  # printed once prepared: the rig is up
-        line = proc.stderr.readline()
-        assert line, "the campaign exited before its plan summary"
     endpoint = found["operator"][0]
     return proc, endpoint, found["operator"][1], found["monitor"][1]
 
