@@ -126,11 +126,12 @@ def test_embedded_run_keeps_rogues_out(tmp_path: Path) -> None:
             proc.wait()
     assert proc.returncode == 0, stderr
     assert json.loads(stdout)["status"] == "completed"
-    assert seen["shots"] > 100 and seen["state"] > 0, seen
     assert not operator.exists() and not monitor.exists()  # per run: removed at its end
     path = tmp_path / "run.mcap"
     log = read_log(path)
     assert log.n_shots > 8000 and not (log.shots["p_upper"] == 0.4242).any()
+    # the monitor joined as the run started: it received (about) every shot after that
+    assert seen["shots"] > log.n_shots / 2 and seen["state"] > 0, (seen, log.n_shots)
     assert all(s["T_s"] != 0.4242 for s in logged(path, records.device_topic("raman", "state")))
     coils = logged(path, records.device_topic("coils", "state"))
     assert coils and all(s["bias_current_a"] != 0.4242 for s in coils)
