@@ -95,7 +95,8 @@ def parse_replies(
     if not replies:
         raise NoReplyError(f"{device}: no device answered")
     reply = replies[0]
-    if len(replies) > 1 or (node is not None and replier(reply) not in (None, node)):
+    allowed = (node,) if reply.ok is not None else (None, node)  # None: a local timeout
+    if len(replies) > 1 or (node is not None and replier(reply) not in allowed):
         who = ", ".join(str(replier(r)) for r in replies)
         raise ForgedReplyError(
             f"{device}: reply from {who}, not only the rig's node {node}; its data is not used"
@@ -242,7 +243,7 @@ class RigClient:
         for reply in drain(handler):
             if reply.ok is not None:
                 answers.setdefault(str(reply.ok.key_expr).split("/")[2], []).append(reply)
-        found: dict[str, tuple[str | None, NodeInfo]] = {}
+        found: dict[str, tuple[str, NodeInfo]] = {}
         for spec in specs:
             replies = answers.get(spec.name, [])
             if not replies:
@@ -252,10 +253,12 @@ class RigClient:
                 if info.lease is not None:
                     raise RigBusyError(holder_message(self.rig, info.lease))
                 return f"node {info.node} has not seen the lease of run {self.run_id} yet"
-            found[spec.name] = (replier(replies[0]), info)
+            zid = replier(replies[0])
+            if zid is None:
+                raise BadReplyError(f"{spec.name}: an /info reply that names no replier")
+            found[spec.name] = (zid, info)
         for device, (zid, info) in found.items():
-            if zid is not None:
-                self._repliers[device] = zid
+            self._repliers[device] = zid
             self.nodes.add(node_key(self.rig, info.node))
         return None
 
