@@ -120,7 +120,7 @@ class RunCredentials:
 
     @classmethod
     def create(cls, directory: Path, rig: str) -> RunCredentials:
-        passwords = {role: secrets.token_urlsafe(24) for role in ROLES}
+        passwords: dict[str, str] = {role: secrets.token_urlsafe(24) for role in ROLES}
         creds = cls(directory, passwords)
         dictionary = directory / "users.txt"
         _private_write(dictionary, "".join(f"{u}:{p}\n" for u, p in passwords.items()))

@@ -190,7 +190,7 @@ class RigClient:
     def read(self, spec: DeviceSpec[S, R, L]) -> R:
         """The device's readback: the settings it holds, or a sensor's reading now."""
         if spec.kind == "sensor":
-            return self.request(spec, Empty()).result()  # type: ignore[arg-type]
+            return self.request(spec, Empty()).result()  # type: ignore[misc]
         return self._get(spec.name, state_key(self.rig, spec.name), spec.timeout_s, spec.readback)
 
     def limits(self, spec: DeviceSpec[S, R, L], timeout_s: float = 5.0) -> L:
