@@ -208,7 +208,8 @@ def test_one_campaign_per_rig(tmp_path: Path) -> None:
             with pytest.raises(RequestError, match=f"held by run {holder}") as err:
                 rig.command(RAMAN, RamanSettings(detuning_hz=0.0, k_sign=1, T_s=0.22))
             assert err.value.error.code == "state"
-            assert send_control(s, "sim", "stop", "tester").run_id == holder
+            stop = gctl(["campaign", "stop", "--connect", endpoint, "--name", "tester"])
+            assert stop.returncode == 0 and f"(run {holder}, was paused)" in stop.stdout, stop
             stdout, stderr = first.communicate(timeout=120)
             rig.close()
     finally:
@@ -222,6 +223,8 @@ def test_one_campaign_per_rig(tmp_path: Path) -> None:
     assert first.returncode == 130, stderr
     assert json.loads(stdout)["status"] == "interrupted"
     assert check.returncode == 0, check.stdout + check.stderr
+    nobody = gctl(["campaign", "pause", "--connect", endpoint], timeout=60)  # the rig is gone
+    assert nobody.returncode == 2 and nobody.stderr.count("\n") == 1, nobody.stderr
 
 
 def test_listening_beyond_loopback_needs_authentication() -> None:
