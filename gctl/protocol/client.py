@@ -8,9 +8,10 @@ validate raises ``BadReplyError``. ``request`` returns a
 ``RamanSettings``; timeouts are the specs' ``timeout_s``.
 
 Only the rig's own nodes count: every query asks every matching queryable (``QueryTarget.ALL``,
-no consolidation) and each reply's ``replier_id`` must be the node registered for the device by
-``wait_ready`` (from the ``/info`` queries; exactly one node per device). More than one reply,
-or one from another node, raises ``ForgedReplyError`` and its data is never returned. A client
+no consolidation) and the reply used must come from the node registered for the device by
+``wait_ready`` (its ``replier_id``; from the ``/info`` queries, exactly one node per device). A
+first reply from another node, or a second reply already there with it, raises
+``ForgedReplyError``; a reply from another node is never returned. A client
 made with a ``run_id`` holds the rig's lease (gctl.protocol.lease) from its first
 ``wait_ready`` and sends the run id as the attachment of every query. Only the loss of a
 registered node's liveliness token counts as a lost node (``watch_nodes``).
@@ -119,8 +120,27 @@ def parse_replies(
     raise RequestError(device, error)
 
 
+def first_replies(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply]:
+    """The first reply of a query and every other one already there: a query's end is not
+    waited for (a node killed between its reply and its end would hold it until the timeout),
+    and a later reply is never used."""
+    try:
+        replies = [handler.recv()]
+    except zenoh.ZError:
+        return []
+    while True:
+        try:
+            more = handler.try_recv()
+        except zenoh.ZError:  # finished
+            return replies
+        if more is None:
+            return replies
+        replies.append(more)
+
+
 class Pending(Generic[M]):
-    """A query in flight; ``result()`` waits for its replies (``parse_replies``)."""
+    """A query in flight; ``result()`` waits for its first reply (``first_replies``,
+    ``parse_replies``)."""
 
     def __init__(
         self,
@@ -135,7 +155,8 @@ class Pending(Generic[M]):
         self._node = node
 
     def result(self) -> M:
-        return parse_replies(self._device, drain(self._handler), self._reply_type, self._node)
+        replies = first_replies(self._handler)
+        return parse_replies(self._device, replies, self._reply_type, self._node)
 
 
 def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
