@@ -10,8 +10,9 @@ validate raises ``BadReplyError``. ``request`` returns a
 Only the rig's own nodes count: every query asks every matching queryable (``QueryTarget.ALL``,
 no consolidation) and the reply used must come from the node registered for the device by
 ``wait_ready`` (its ``replier_id``; from the ``/info`` queries, exactly one node per device). A
-first reply from another node, or a second reply already there with it, raises
-``ForgedReplyError``; a reply from another node is never returned. A client
+first reply from another node, or a second reply (with it, or later: ``LateReplies``, checked
+before each next reply is used) raises ``ForgedReplyError``; a reply from another node is never
+returned. A client
 made with a ``run_id`` holds the rig's lease (gctl.protocol.lease) from its first
 ``wait_ready`` and sends the run id as the attachment of every query. Only the loss of a
 registered node's liveliness token counts as a lost node (``watch_nodes``).
@@ -21,6 +22,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, Generic
 
@@ -122,25 +124,56 @@ def parse_replies(
 
 def first_replies(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply]:
     """The first reply of a query and every other one already there: a query's end is not
-    waited for (a node killed between its reply and its end would hold it until the timeout),
-    and a later reply is never used."""
+    waited for (a node killed between its reply and its end would hold it until the timeout);
+    ``LateReplies`` looks for the others later."""
     try:
         replies = [handler.recv()]
     except zenoh.ZError:
         return []
+    replies.extend(_waiting(handler) or [])
+    return replies
+
+
+def _waiting(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply] | None:
+    """The replies waiting in ``handler`` now ([]), or None once the query has ended."""
+    replies = []
     while True:
         try:
             more = handler.try_recv()
-        except zenoh.ZError:  # finished
-            return replies
+        except zenoh.ZError:
+            return replies or None
         if more is None:
             return replies
         replies.append(more)
 
 
+class LateReplies:
+    """The queries answered but not ended yet: a reply that comes after the one used (a second
+    queryable) is ``ForgedReplyError`` at the next ``check()``; its data is never used."""
+
+    def __init__(self, keep: int = 256) -> None:
+        self._open: deque[tuple[str, zenoh.Handler[zenoh.Reply]]] = deque(maxlen=keep)
+
+    def add(self, device: str, handler: zenoh.Handler[zenoh.Reply]) -> None:
+        self._open.append((device, handler))
+
+    def check(self) -> None:
+        for _ in range(len(self._open)):
+            device, handler = self._open.popleft()
+            late = _waiting(handler)
+            if late:
+                who = ", ".join(str(replier(r)) for r in late)
+                raise ForgedReplyError(
+                    f"{device}: a later reply from {who}, not only the rig's node; not used"
+                )
+            if late is not None:
+                self._open.append((device, handler))  # not ended yet
+
+
 class Pending(Generic[M]):
     """A query in flight; ``result()`` waits for its first reply (``first_replies``,
-    ``parse_replies``)."""
+    ``parse_replies``). With ``late``, earlier queries are checked for late replies first and
+    this one is watched for them."""
 
     def __init__(
         self,
@@ -148,15 +181,22 @@ class Pending(Generic[M]):
         handler: zenoh.Handler[zenoh.Reply],
         reply_type: type[M],
         node: str | None = None,
+        late: LateReplies | None = None,
     ):
         self._device = device
         self._handler = handler
         self._reply_type = reply_type
         self._node = node
+        self._late = late
 
     def result(self) -> M:
+        if self._late is not None:
+            self._late.check()
         replies = first_replies(self._handler)
-        return parse_replies(self._device, replies, self._reply_type, self._node)
+        result = parse_replies(self._device, replies, self._reply_type, self._node)
+        if self._late is not None:
+            self._late.add(self._device, self._handler)
+        return result
 
 
 def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
@@ -184,6 +224,7 @@ class RigClient:
         self.run_id = run_id
         self._lease = Lease(session, rig, run_id) if run_id is not None else None
         self._repliers: dict[str, str] = {}  # device -> Zenoh id of the node serving it
+        self._late = LateReplies()
         self.nodes: set[str] = set()  # liveliness token keys of the registered nodes
         timeouts_s = timeouts_s or {}
         block = zenoh.CongestionControl.BLOCK
@@ -202,7 +243,8 @@ class RigClient:
         handler = self._queriers[spec.name].get(
             payload=message.model_dump_json(), attachment=self.run_id
         )
-        return Pending(spec.name, handler, spec.readback, self._repliers.get(spec.name))
+        node = self._repliers.get(spec.name)
+        return Pending(spec.name, handler, spec.readback, node, self._late)
 
     def command(self, spec: DeviceSpec[S, R, L], message: S) -> R:
         """Send a command and wait for the acknowledgement (the applied settings)."""
@@ -227,7 +269,7 @@ class RigClient:
             congestion_control=zenoh.CongestionControl.BLOCK,
             **ASK_ALL,
         )
-        return Pending(device, handler, reply_type, self._repliers.get(device)).result()
+        return Pending(device, handler, reply_type, self._repliers.get(device), self._late).result()
 
     def wait_ready(
         self, devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None, timeout_s: float = 10.0

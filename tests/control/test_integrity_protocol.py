@@ -47,7 +47,8 @@ def test_a_second_replier_is_a_forged_reply(rig: tuple[str, zenoh.Session]) -> N
             keys.cmd_key("t", "raman"), lambda query: query.reply(query.key_expr, forged)
         )
         with pytest.raises(ForgedReplyError, match=f"{rogue.info.zid()}.*not only the rig's node"):
-            r.command(devices.RAMAN, RAMAN)
+            for _ in range(3):  # at this command, or at the next (a reply after the node's)
+                assert r.command(devices.RAMAN, RAMAN) == RAMAN  # never the forged one
         info = rogue.declare_queryable(
             keys.info_key("t", "raman"),
             lambda query: query.reply(keys.info_key("t", "raman"), '{"node": "n"}'),
@@ -78,7 +79,7 @@ def test_the_lease_admits_one_run(rig: tuple[str, zenoh.Session]) -> None:
                 assert plain.command(devices.RAMAN, RAMAN) == RAMAN
                 break
             except RequestError:
-                pass
+                time.sleep(0.02)
         else:
             raise AssertionError("the rig stayed held after the lease was released")
 
