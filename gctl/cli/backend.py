@@ -17,7 +17,7 @@ from gctl.cli.common import (
     print_json,
 )
 from gctl.protocol.keys import check_name
-from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint
+from gctl.protocol.transport import DEFAULT_ENDPOINT, check_endpoint, check_listen_security
 
 if TYPE_CHECKING:
     from gctl.config.schema import ApparatusConfig
@@ -88,8 +88,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     check.add_argument(
         "--timeout", type=float, default=10.0, help="seconds to wait for the devices (default 10)"
     )
-    add_json_option(check)
+    add_check_options(check)
     check.set_defaults(func=run_check)
+
+
+def add_check_options(parser: argparse.ArgumentParser) -> None:
+    """--zenoh-config (e.g. the sequencer's credentials on a rig with access control), --json."""
+    parser.add_argument(
+        "--zenoh-config",
+        metavar="FILE",
+        help="Zenoh JSON5 config of the checking session (usrpwd credentials allowed to command)",
+    )
+    add_json_option(parser)
 
 
 def add_node_options(parser: argparse.ArgumentParser) -> None:
@@ -105,11 +115,31 @@ def add_node_options(parser: argparse.ArgumentParser) -> None:
         metavar="FILE",
         help="Zenoh JSON5 config (authentication, access control; docs/reliability.md)",
     )
+    add_insecure_option(parser)
     parser.add_argument(
         "--exit-on-stdin-eof",
         action="store_true",
         help="stop when stdin closes (a parent process holding the pipe has exited)",
     )
+
+
+def add_insecure_option(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument(
+        "--insecure",
+        action="store_true",
+        help="allow listening beyond loopback without authentication (warns)",
+    )
+
+
+def checked_listen(args: argparse.Namespace, listen: list[str]) -> list[str]:
+    """``listen``, refused (UserError) beyond loopback without authentication or --insecure."""
+    try:
+        warning = check_listen_security(listen, args.zenoh_config, args.insecure)
+    except ValueError as exc:
+        raise UserError(str(exc)) from None
+    if warning:
+        print(warning, file=sys.stderr)
+    return listen
 
 
 def add_sim_options(parser: argparse.ArgumentParser) -> None:
@@ -150,7 +180,7 @@ def node_endpoints(args: argparse.Namespace) -> tuple[str, list[str], list[str]]
         connect = [check_endpoint(args.connect)] if args.connect else []
     except ValueError as exc:
         raise UserError(str(exc)) from None
-    return rig, listen, connect
+    return rig, checked_listen(args, listen), connect
 
 
 def parse_devices(text: str | None) -> list[str]:
@@ -270,7 +300,7 @@ def run_check(args: argparse.Namespace) -> int:
 
     try:
         rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
-        with open_session(connect=[endpoint]) as session:
+        with open_session(connect=[endpoint], config_file=args.zenoh_config) as session:
             results = check_rig(session, rig, args.timeout)
     except Exception as exc:  # zenoh.ZError when nothing listens there
         raise UserError(f"cannot check {args.connect}: {exc}") from None

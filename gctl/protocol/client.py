@@ -6,11 +6,23 @@ validate raises ``BadReplyError``. ``request`` returns a
 ``Pending`` at once so that several shot triggers can be in flight. Devices are ``DeviceSpec``s
 (gctl.protocol.devices): a request is typed by its spec, ``command(RAMAN, settings)`` returns
 ``RamanSettings``; timeouts are the specs' ``timeout_s``.
+
+Only the rig's own nodes count: every query asks every matching queryable (``QueryTarget.ALL``,
+no consolidation) and the reply used must come from the node registered for the device by
+``wait_ready`` (its ``replier_id``; from the ``/info`` queries, exactly one node per device). A
+first reply from another node, or a second reply (with it, or later: ``LateReplies``, checked
+before each next reply is used) raises ``ForgedReplyError``; a reply from another node is never
+returned. A client
+made with a ``run_id`` holds the rig's lease (gctl.protocol.lease) from its first
+``wait_ready`` and sends the run id as the attachment of every query. Only the loss of a
+registered node's liveliness token counts as a lost node (``watch_nodes``).
 """
 
 from __future__ import annotations
 
+import logging
 import time
+from collections import deque
 from collections.abc import Callable, Iterable, Mapping
 from typing import Any, Generic
 
@@ -23,14 +35,22 @@ from gctl.protocol.devices import REGISTRY, DeviceSpec, L, R, S
 from gctl.protocol.keys import (
     PREFIX,
     check_name,
+    info_key,
+    info_wildcard,
     limits_key,
+    node_key,
     node_wildcard,
     state_key,
     state_wildcard,
 )
-from gctl.protocol.messages import Empty, ErrorReply, M
+from gctl.protocol.lease import Lease, RigBusyError, holder_message
+from gctl.protocol.messages import Empty, ErrorReply, M, NodeInfo, oversized, quote
 
-MAX_QUOTE = 300  # characters of a bad reply quoted in an error message
+log = logging.getLogger(__name__)
+ASK_ALL: dict[str, Any] = {
+    "target": zenoh.QueryTarget.ALL,
+    "consolidation": zenoh.ConsolidationMode.NONE,
+}
 
 
 class NoReplyError(RigError, RuntimeError):
@@ -39,6 +59,10 @@ class NoReplyError(RigError, RuntimeError):
 
 class BadReplyError(RigError, RuntimeError):
     """The device answered with a message that does not validate."""
+
+
+class ForgedReplyError(BadReplyError):
+    """A reply from a node other than the one registered for the device, or several replies."""
 
 
 class RequestError(RigError, RuntimeError):
@@ -51,34 +75,130 @@ class RequestError(RigError, RuntimeError):
         self.error = error
 
 
-class Pending(Generic[M]):
-    """A query in flight; ``result()`` waits for its reply."""
+def replier(reply: zenoh.Reply) -> str | None:
+    """The Zenoh id of the session that sent ``reply`` (None: made locally, e.g. a timeout)."""
+    rid = reply.replier_id
+    return str(rid.zid) if rid is not None else None
 
-    def __init__(self, device: str, handler: zenoh.Handler[zenoh.Reply], reply_type: type[M]):
+
+def drain(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply]:
+    """Every reply of a query, until it is finished (or timed out)."""
+    replies: list[zenoh.Reply] = []
+    while True:
+        try:
+            replies.append(handler.recv())
+        except zenoh.ZError:
+            return replies
+
+
+def parse_replies(
+    device: str, replies: list[zenoh.Reply], reply_type: type[M], node: str | None = None
+) -> M:
+    """The one reply of a query, validated; ``node``: the Zenoh id of the only session allowed
+    to answer (None: any one, but only one). Raises the errors of the module docstring."""
+    if not replies:
+        raise NoReplyError(f"{device}: no device answered")
+    reply = replies[0]
+    allowed = (node,) if reply.ok is not None else (None, node)  # None: a local timeout
+    if len(replies) > 1 or (node is not None and replier(reply) not in allowed):
+        who = ", ".join(str(replier(r)) for r in replies)
+        raise ForgedReplyError(
+            f"{device}: reply from {who}, not only the rig's node {node}; its data is not used"
+        )
+    if reply.ok is not None:
+        too_large = oversized(len(reply.ok.payload), f"{device} reply")
+        if too_large:
+            raise BadReplyError(too_large)
+        try:
+            return reply_type.model_validate_json(reply.ok.payload.to_bytes())
+        except ValidationError as exc:
+            name = reply_type.__name__
+            why = quote(format_validation_error(exc, reply_type))
+            raise BadReplyError(f"{device}: invalid {name} reply: {why}") from None
+    assert reply.err is not None
+    text = reply.err.payload.to_bytes()[: 4 * 1024]
+    try:
+        error = ErrorReply.model_validate_json(text)
+    except ValidationError:
+        raise NoReplyError(f"{device}: {quote(text.decode(errors='replace'))}") from None
+    raise RequestError(device, error)
+
+
+def first_replies(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply]:
+    """The first reply of a query and every other one already there: a query's end is not
+    waited for (a node killed between its reply and its end would hold it until the timeout);
+    ``LateReplies`` looks for the others later."""
+    try:
+        replies = [handler.recv()]
+    except zenoh.ZError:
+        return []
+    replies.extend(_waiting(handler) or [])
+    return replies
+
+
+def _waiting(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply] | None:
+    """The replies waiting in ``handler`` now ([]), or None once the query has ended."""
+    replies: list[zenoh.Reply] = []
+    while True:
+        try:
+            more = handler.try_recv()
+        except zenoh.ZError:
+            return replies or None
+        if more is None:
+            return replies
+        replies.append(more)
+
+
+class LateReplies:
+    """The queries answered but not ended yet: a reply that comes after the one used (a second
+    queryable) is ``ForgedReplyError`` at the next ``check()``; its data is never used."""
+
+    def __init__(self, keep: int = 256) -> None:
+        self._open: deque[tuple[str, zenoh.Handler[zenoh.Reply]]] = deque(maxlen=keep)
+
+    def add(self, device: str, handler: zenoh.Handler[zenoh.Reply]) -> None:
+        self._open.append((device, handler))
+
+    def check(self) -> None:
+        for _ in range(len(self._open)):
+            device, handler = self._open.popleft()
+            late = _waiting(handler)
+            if late:
+                who = ", ".join(str(replier(r)) for r in late)
+                raise ForgedReplyError(
+                    f"{device}: a later reply from {who}, not only the rig's node; not used"
+                )
+            if late is not None:
+                self._open.append((device, handler))  # not ended yet
+
+
+class Pending(Generic[M]):
+    """A query in flight; ``result()`` waits for its first reply (``first_replies``,
+    ``parse_replies``). With ``late``, earlier queries are checked for late replies first and
+    this one is watched for them."""
+
+    def __init__(
+        self,
+        device: str,
+        handler: zenoh.Handler[zenoh.Reply],
+        reply_type: type[M],
+        node: str | None = None,
+        late: LateReplies | None = None,
+    ):
         self._device = device
         self._handler = handler
         self._reply_type = reply_type
+        self._node = node
+        self._late = late
 
     def result(self) -> M:
-        try:
-            reply = self._handler.recv()
-        except zenoh.ZError:
-            raise NoReplyError(f"{self._device}: no device answered") from None
-        if reply.ok is not None:
-            try:
-                return self._reply_type.model_validate_json(reply.ok.payload.to_bytes())
-            except ValidationError as exc:
-                name = self._reply_type.__name__
-                why = format_validation_error(exc, self._reply_type)[:MAX_QUOTE]
-                raise BadReplyError(f"{self._device}: invalid {name} reply: {why}") from None
-        assert reply.err is not None
-        text = reply.err.payload.to_bytes()
-        try:
-            error = ErrorReply.model_validate_json(text)
-        except ValidationError:
-            quoted = text[:MAX_QUOTE].decode(errors="replace")
-            raise NoReplyError(f"{self._device}: {quoted}") from None
-        raise RequestError(self._device, error)
+        if self._late is not None:
+            self._late.check()
+        replies = first_replies(self._handler)
+        result = parse_replies(self._device, replies, self._reply_type, self._node)
+        if self._late is not None:
+            self._late.add(self._device, self._handler)
+        return result
 
 
 def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
@@ -89,7 +209,8 @@ def request_key(rig: str, spec: DeviceSpec[Any, Any, Any]) -> str:
 class RigClient:
     """Queries the devices of one rig: every device registered when it is made (or
     ``devices``). Holds one querier per device (declared once); ``timeouts_s`` overrides the
-    specs' timeouts by device name (e.g. the sequencer's shot timeout)."""
+    specs' timeouts by device name (e.g. the sequencer's shot timeout). ``run_id``: hold the
+    rig's lease for that run (``close()`` releases it)."""
 
     def __init__(
         self,
@@ -97,10 +218,16 @@ class RigClient:
         rig: str,
         timeouts_s: Mapping[str, float] | None = None,
         devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None,
+        run_id: str | None = None,
     ) -> None:
         self.rig = rig
         self._session = session
         self.devices = tuple(REGISTRY if devices is None else devices)
+        self.run_id = run_id
+        self._lease = Lease(session, rig, run_id) if run_id is not None else None
+        self._repliers: dict[str, str] = {}  # device -> Zenoh id of the node serving it
+        self._late = LateReplies()
+        self.nodes: set[str] = set()  # liveliness token keys of the registered nodes
         timeouts_s = timeouts_s or {}
         block = zenoh.CongestionControl.BLOCK
         self._queriers = {
@@ -108,14 +235,18 @@ class RigClient:
                 request_key(rig, d),
                 timeout=timeouts_s.get(d.name, d.timeout_s),
                 congestion_control=block,
+                **ASK_ALL,
             )
             for d in self.devices
         }
 
     def request(self, spec: DeviceSpec[S, R, L], message: S) -> Pending[R]:
         """Send a command (or a sensor's readback query, ``message`` = Empty()) at once."""
-        handler = self._queriers[spec.name].get(payload=message.model_dump_json())
-        return Pending(spec.name, handler, spec.readback)
+        handler = self._queriers[spec.name].get(
+            payload=message.model_dump_json(), attachment=self.run_id
+        )
+        node = self._repliers.get(spec.name)
+        return Pending(spec.name, handler, spec.readback, node, self._late)
 
     def command(self, spec: DeviceSpec[S, R, L], message: S) -> R:
         """Send a command and wait for the acknowledgement (the applied settings)."""
@@ -124,8 +255,7 @@ class RigClient:
     def read(self, spec: DeviceSpec[S, R, L]) -> R:
         """The device's readback: the settings it holds, or a sensor's reading now."""
         if spec.kind == "sensor":
-            handler = self._queriers[spec.name].get(payload=Empty().model_dump_json())
-            return Pending(spec.name, handler, spec.readback).result()
+            return self.request(spec, Empty()).result()  # type: ignore[misc]
         return self._get(spec.name, state_key(self.rig, spec.name), spec.timeout_s, spec.readback)
 
     def limits(self, spec: DeviceSpec[S, R, L], timeout_s: float = 5.0) -> L:
@@ -136,10 +266,12 @@ class RigClient:
         handler = self._session.get(
             key,
             payload=Empty().model_dump_json(),
+            attachment=self.run_id,
             timeout=timeout_s,
             congestion_control=zenoh.CongestionControl.BLOCK,
+            **ASK_ALL,
         )
-        return Pending(device, handler, reply_type).result()
+        return Pending(device, handler, reply_type, self._repliers.get(device), self._late).result()
 
     def _matching(self, device: str) -> bool:
         """Whether a queryable serves ``device``'s command key now."""
@@ -149,31 +281,93 @@ class RigClient:
     def wait_ready(
         self, devices: Iterable[DeviceSpec[Any, Any, Any]] | None = None, timeout_s: float = 10.0
     ) -> None:
-        """Wait until every device (default: all of this client's) is served; NoReplyError
-        names the ones no node serves."""
+        """Wait until every device (default: all of this client's) is served by exactly one
+        node (registered: only its replies count from now on) that sees this client's lease.
+        NoReplyError names what is missing; ForgedReplyError a device two nodes serve;
+        RigBusyError the run holding the rig."""
         deadline = time.monotonic() + timeout_s
-        missing = [d.name for d in (self.devices if devices is None else devices)]
-        while missing:
+        specs = list(self.devices if devices is None else devices)
+        missing = [d.name for d in specs]
+        while True:
             missing = [d for d in missing if not self._matching(d)]
-            if missing and time.monotonic() > deadline:
-                raise NoReplyError(f"rig {self.rig!r}: no node serves {', '.join(missing)}")
-            if missing:
-                time.sleep(0.02)
+            problem = f"no node serves {', '.join(missing)}" if missing else self._register(specs)
+            if problem is None:
+                return
+            if time.monotonic() > deadline:
+                raise NoReplyError(f"rig {self.rig!r}: {problem}")
+            time.sleep(0.02)
+
+    def _register(self, specs: list[DeviceSpec[Any, Any, Any]]) -> str | None:
+        """Register the node of each device from its ``/info`` reply (None: done; else what
+        is missing yet)."""
+        if self._lease is not None:
+            self._lease.acquire()
+        handler = self._session.get(
+            info_wildcard(self.rig),
+            payload=Empty().model_dump_json(),
+            attachment=self.run_id,
+            timeout=2.0,
+            **ASK_ALL,
+        )
+        answers: dict[str, list[zenoh.Reply]] = {}
+        for reply in drain(handler):
+            if reply.ok is not None:
+                answers.setdefault(str(reply.ok.key_expr).split("/")[2], []).append(reply)
+        found: dict[str, tuple[str, NodeInfo]] = {}
+        for spec in specs:
+            replies = answers.get(spec.name, [])
+            if not replies:
+                return f"no node answers {info_key(self.rig, spec.name)}"
+            info = parse_replies(spec.name, replies, NodeInfo)
+            if self.run_id is not None and info.lease != self.run_id:
+                if info.lease is not None:
+                    raise RigBusyError(holder_message(self.rig, info.lease))
+                return f"node {info.node} has not seen the lease of run {self.run_id} yet"
+            zid = replier(replies[0])
+            if zid is None:
+                raise BadReplyError(f"{spec.name}: an /info reply that names no replier")
+            found[spec.name] = (zid, info)
+        for device, (zid, info) in found.items():
+            self._repliers[device] = zid
+            self.nodes.add(node_key(self.rig, info.node))
+        return None
+
+    def close(self) -> None:
+        """Release the lease and the queriers."""
+        if self._lease is not None:
+            self._lease.release()
+        for querier in self._queriers.values():
+            querier.undeclare()
 
     def subscribe_states(self, on_state: Callable[[str, bytes], None]) -> zenoh.Subscriber[None]:
-        """``on_state(device, payload)`` for every device state publication of the rig."""
+        """``on_state(device, payload)`` for every device state publication of the rig (one
+        larger than the message limit is dropped, with a log line)."""
 
         def handler(sample: zenoh.Sample) -> None:
-            on_state(str(sample.key_expr).split("/")[2], sample.payload.to_bytes())
+            device = str(sample.key_expr).split("/")[2]
+            too_large = oversized(len(sample.payload), f"{device} state publication")
+            if too_large:
+                log.warning("%s", too_large)
+                return
+            on_state(device, sample.payload.to_bytes())
 
         return self._session.declare_subscriber(state_wildcard(self.rig), handler)
 
-    def watch_nodes(self, on_lost: Callable[[str], None]) -> zenoh.Subscriber[None]:
-        """``on_lost(token key)`` whenever a node's liveliness token of the rig goes away."""
+    def watch_nodes(
+        self, on_lost: Callable[[str], None], on_other: Callable[[str], None] | None = None
+    ) -> zenoh.Subscriber[None]:
+        """``on_lost(token key)`` whenever the liveliness token of a registered node (one
+        serving a device at ``wait_ready``) goes away; ``on_other(token key)`` for any other
+        token under the rig's node keys."""
 
         def handler(sample: zenoh.Sample) -> None:
-            if sample.kind == zenoh.SampleKind.DELETE:
-                on_lost(str(sample.key_expr))
+            if sample.kind != zenoh.SampleKind.DELETE:
+                return
+            key = str(sample.key_expr)
+            if key in self.nodes:
+                on_lost(key)
+            elif on_other is not None:
+                on_other(key)
 
         return self._session.liveliness().declare_subscriber(
             node_wildcard(self.rig), handler, history=True

@@ -32,7 +32,9 @@ def session_config(
     lease_ms: int | None = None,
     config_file: Path | str | None = None,
 ) -> zenoh.Config:
-    """Peer-mode config with only the given endpoints. ``lease_ms`` (on the node whose
+    """Config with only the given endpoints: a peer, or a client when it only connects (it
+    reaches the others through the node it joins; access control holds for client faces, and
+    peers behind one router do not reach each other). ``lease_ms`` (on the node whose
     liveliness others watch) bounds how long a hung node keeps its token. ``config_file``: a
     Zenoh JSON5 file (e.g. ``transport/auth/usrpwd`` and ``access_control``, docs/reliability.md)
     the settings above are applied on top of; ValueError names a file Zenoh refuses."""
@@ -45,7 +47,7 @@ def session_config(
             raise ValueError(f"cannot read Zenoh config {config_file}: {exc.strerror}") from None
         except zenoh.ZError as exc:
             raise ValueError(f"Zenoh config {config_file}: {' '.join(str(exc).split())}") from None
-    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("mode", '"client"' if connect and not listen else '"peer"')
     conf.insert_json5("scouting/multicast/enabled", "false")
     conf.insert_json5("scouting/gossip/enabled", "false")
     conf.insert_json5("listen/endpoints", json.dumps([check_endpoint(e) for e in listen]))
@@ -71,6 +73,45 @@ def open_session(
         yield session
     finally:
         session.close()
+
+
+_LOOPBACK = ("127.", "localhost", "[::1]", "::1")
+
+
+def is_loopback(endpoint: str) -> bool:
+    """Whether ``endpoint`` listens on this host only."""
+    host = check_endpoint(endpoint).split("/", 1)[1].rsplit(":", 1)[0]
+    return host.startswith(_LOOPBACK)
+
+
+def authenticates(config_file: Path | str | None) -> bool:
+    """Whether a listening node with this Zenoh config checks who joins: a usrpwd dictionary,
+    or TLS with client certificates (mTLS)."""
+    if config_file is None:
+        return False
+    conf = session_config(config_file=config_file)
+    dictionary = json.loads(conf.get_json("transport/auth/usrpwd/dictionary_file"))
+    return bool(dictionary) or json.loads(conf.get_json("transport/link/tls/enable_mtls")) is True
+
+
+def check_listen_security(
+    listen: Sequence[str], config_file: Path | str | None, insecure: bool
+) -> str | None:
+    """Refuse (ValueError, one line) to listen beyond loopback without authentication unless
+    ``insecure``; returns the warning to print when it is insecure on purpose."""
+    exposed = [e for e in listen if not is_loopback(e)]
+    if not exposed or authenticates(config_file):
+        return None
+    if not insecure:
+        raise ValueError(
+            f"listening on {', '.join(exposed)} (beyond this host) needs authentication: give "
+            "--zenoh-config with transport/auth/usrpwd or mTLS (docs/reliability.md), or "
+            "--insecure"
+        )
+    return (
+        f"gctl: warning: listening on {', '.join(exposed)} WITHOUT authentication (--insecure): "
+        "anyone who reaches it can command the rig or forge its data"
+    )
 
 
 def free_tcp_endpoint(host: str = "127.0.0.1") -> str:

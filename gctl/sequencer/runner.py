@@ -27,9 +27,9 @@ from pydantic import ValidationError
 
 from gctl import records
 from gctl.config.schema import ApparatusConfig
-from gctl.errors import FitError, UserError
+from gctl.errors import FitError, RigError, UserError
 from gctl.logfile import CampaignLog
-from gctl.protocol.client import BadReplyError, NoReplyError, RequestError
+from gctl.protocol.client import BadReplyError, ForgedReplyError, NoReplyError, RequestError
 from gctl.protocol.devices import RAMAN, SHOT
 from gctl.protocol.messages import (
     CoilSettings,
@@ -130,6 +130,10 @@ class Sequencer:
     def request_resume(self) -> None:
         self.pauses.request_resume()
 
+    def log_event(self, kind: records.EventKind, message: str) -> None:
+        """Log a run event (e.g. an operator's request); only while the run records."""
+        self._event(kind, message)
+
     # ---------------------------------------------------------------- before the run
     def prepare(self, timeout_s: float = 30.0) -> schedule.PlanCost:
         """Wait for the devices, fetch limits, check the plan (PlanError lists every problem);
@@ -145,7 +149,7 @@ class Sequencer:
             problems = schedule.check_plan(self.plan, self.cfg, limits, predicted)
             if problems:
                 raise PlanError("plan refused: " + "; ".join(problems))
-        except (PlanError, NoReplyError, RequestError, BadReplyError) as exc:
+        except (PlanError, RigError) as exc:  # RigBusyError: another run holds the rig
             self.machine.to("failed", str(exc))
             raise
         self.live.warm()
@@ -164,7 +168,7 @@ class Sequencer:
         outcome = Outcome("completed", "", 0)
         self.machine.to("running", "plan validated")
         state_sub = self.rig.subscribe_states(self._on_state)
-        node_sub = self.rig.watch_nodes(self.pauses.on_node_lost)
+        node_sub = self.rig.watch_nodes(self.pauses.on_node_lost, self.pauses.on_other_token_lost)
         try:
             self._execute(outcome)
         except (FaultError, RequestError, BadReplyError, NoReplyError, FitError) as exc:
@@ -308,6 +312,9 @@ class Sequencer:
                 lost = lost or str(exc)
                 self.commands.log_error("shot", trigger, None, str(exc))
                 return
+            except ForgedReplyError as exc:  # kept out of /shots; the run faults
+                self.commands.log_error("shot", trigger, None, str(exc))
+                raise
             reason = self._verify(shot, trigger)
             if reason:
                 missed.append(k)
