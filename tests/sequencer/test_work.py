@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from proc_utils import example_shot
 
 from gctl import records
 from gctl.logfile import read_log
@@ -44,23 +45,9 @@ def test_todo(spec: BlockSpec, have: Counter[int], left: list[int | None]) -> No
 
 
 def shot(i: int, k: int) -> ShotResult:
-    return ShotResult(
-        shot_id=100 + i,
-        timestamp_s=1.7e9 + i,
-        p_upper=0.1 * i,
-        p_lower=0.2,
-        n_atoms_upper=1e6,
-        n_atoms_lower=1e6,
-        mass_position="far",
-        detuning_hz=5.0,
-        k_sign=k,
-        T_s=0.2,
-        bias_current_a=0.01,
-        short_current_a=0.02,
-        pulse_start_after_pi_s=0.0,
-        pulse_duration_s=0.004,
-        pulse_enabled=True,
-    )
+    """Shot 100 + i of a far block at 5 Hz, k_eff direction ``k``, p_upper = 0.1 i."""
+    update = {"k_sign": k, "p_upper": 0.1 * i, "mass_position": "far", "detuning_hz": 5.0}
+    return example_shot(100 + i).model_copy(update=update)
 
 
 def block(index: int, first: int, n: int) -> records.Block:
@@ -98,7 +85,7 @@ def test_logged_work_and_block_data(tmp_path: Path) -> None:
     data = BlockData.build(6.0, work.shots[1], new)
     assert data.k_sign.tolist() == [1, -1, 1, 1, -1]
     np.testing.assert_allclose(data.p_upper, [0.4, 0.5, 0.6, 1.0, 1.1])
-    assert data.coils.short_current_a == 0.02 and data.coils.pulse_enabled
+    assert data.coils.short_current_a == 0.019 and data.coils.pulse_enabled
     only_logged = BlockData.build(6.0, work.shots[1], [])
-    assert only_logged.timestamp_s.tolist() == [1.7e9 + 4, 1.7e9 + 5, 1.7e9 + 6]
+    assert only_logged.timestamp_s.tolist() == [1.7e9 + 104, 1.7e9 + 105, 1.7e9 + 106]
     assert only_logged.coils == data.coils
