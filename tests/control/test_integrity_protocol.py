@@ -46,9 +46,11 @@ def test_a_second_replier_is_a_forged_reply(rig: tuple[str, zenoh.Session]) -> N
         q = rogue.declare_queryable(
             keys.cmd_key("t", "raman"), lambda query: query.reply(query.key_expr, forged)
         )
+        time.sleep(0.3)  # the declaration reaches the listening node
         with pytest.raises(ForgedReplyError, match=f"{rogue.info.zid()}.*not only the rig's node"):
-            for _ in range(3):  # at this command, or at the next (a reply after the node's)
+            for _ in range(20):  # at this command, or at the next (a reply after the node's)
                 assert r.command(devices.RAMAN, RAMAN) == RAMAN  # never the forged one
+                time.sleep(0.05)
         info = rogue.declare_queryable(
             keys.info_key("t", "raman"),
             lambda query: query.reply(keys.info_key("t", "raman"), '{"node": "n"}'),
