@@ -249,8 +249,11 @@ def _lost(
         ids = None
         if 0 < k < shot_id.size:
             first, last = int(shot_id[k - 1]) + 1, int(shot_id[k]) - 1
-            ids = (first, last) if last >= first else None
-            n = last - first + 1 if n is None else n
+            gap = max(last - first + 1, 0)
+            ids = (first, last) if gap else None
+            # the index may count messages that a resync read after all (a corrupt chunk
+            # length); a resumed run's jump in the ids is no loss: the smaller one is right
+            n = gap if n is None else min(n, gap)
         elif k == 0 and n is None and shot_id.size and first_block is not None:
             if first_block <= shot_id[0]:
                 n = int(shot_id[0]) - first_block
