@@ -30,11 +30,14 @@ from typing import TYPE_CHECKING, Any
 
 from gctl.cli.common import (
     UserError,
+    add_catalog_options,
     add_config_options,
     add_json_option,
     apparatus_from_args,
+    beside,
     print_json,
     read_campaign_log,
+    running_campaign,
 )
 from gctl.config.loader import ConfigError
 
@@ -150,15 +153,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
             metavar="ENDPOINT",
             help="the sequencer's Zenoh endpoint (default: from the catalog of --logs)",
         )
-        control.add_argument(
-            "--logs",
-            metavar="DIR",
-            default=".",
-            help="directory of the running campaign's log, for its endpoint (default: .)",
-        )
-        control.add_argument(
-            "--run", metavar="RUN", help="which running campaign of --logs (run id or prefix)"
-        )
+        add_catalog_options(control, "the operator's credentials")
         control.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
         control.add_argument(
             "--zenoh-config",
@@ -632,8 +627,8 @@ def run_control(args: argparse.Namespace) -> int:
 
     connect, zenoh_config = args.connect, args.zenoh_config
     if connect is None:
-        connect, found = _catalog_endpoint(Path(args.logs), args.run)
-        zenoh_config = zenoh_config or found
+        connect, log = running_campaign(Path(args.logs), args.run)
+        zenoh_config = zenoh_config or beside(log, "operator")
     try:
         rig, endpoint = check_name(args.rig), check_endpoint(connect)
         name = (args.name or getpass.getuser())[:64]
@@ -645,27 +640,6 @@ def run_control(args: argparse.Namespace) -> int:
         raise UserError(f"cannot reach {connect}: {zenoh_message(exc)}") from None
     print(f"{args.action}: {reply.message} (run {reply.run_id}, was {reply.state})")
     return 0
-
-
-def _catalog_endpoint(logs: Path, run: str | None) -> tuple[str, str | None]:
-    """(endpoint, the operator's credentials file if beside the log) of the campaign still
-    running in the catalog of ``logs`` (gctl.catalog)."""
-    from gctl import catalog
-
-    if not logs.is_dir():
-        raise UserError(f"--logs {logs}: no such directory")
-    going = catalog.running(logs)
-    if run is not None:
-        going = [e for e in going if e.run_id.startswith(run)]
-    if not going:
-        which = f" matching --run {run}" if run else ""
-        raise UserError(f"no campaign running{which} in the catalog of {logs}: give --connect")
-    if len(going) > 1:
-        ids = ", ".join(e.run_id for e in going)
-        raise UserError(f"{len(going)} campaigns running in {logs} ({ids}): choose with --run")
-    entry = going[0]
-    creds = logs / f"{entry.file}.operator.json5"
-    return entry.endpoint, str(creds) if creds.is_file() else None
 
 
 def _analysis_settings(args: argparse.Namespace) -> AnalysisSettings:

@@ -91,3 +91,41 @@ def writable_dir(path: Path, option: str) -> None:
         raise UserError(f"{option} {path}: cannot create it: {exc.strerror}") from None
     if not os.access(path, os.W_OK):
         raise UserError(f"{option} {path}: directory is not writable")
+
+
+def add_catalog_options(parser: argparse.ArgumentParser, what: str) -> None:
+    """--logs / --run: find a running campaign's endpoint in a catalog instead of --connect."""
+    parser.add_argument(
+        "--logs",
+        metavar="DIR",
+        default=".",
+        help=f"directory of the running campaign's log, for its endpoint and {what} (default: .)",
+    )
+    parser.add_argument(
+        "--run", metavar="RUN", help="which running campaign of --logs (run id or prefix)"
+    )
+
+
+def running_campaign(logs: Path, run: str | None) -> tuple[str, Path]:
+    """(endpoint, log path) of the one campaign still running in the catalog of ``logs``
+    (gctl.catalog); its credentials files sit beside the log (LOG.operator.json5, ...)."""
+    from gctl import catalog
+
+    if not logs.is_dir():
+        raise UserError(f"--logs {logs}: no such directory")
+    going = catalog.running(logs)
+    if run is not None:
+        going = [e for e in going if e.run_id.startswith(run)]
+    if not going:
+        which = f" matching --run {run}" if run else ""
+        raise UserError(f"no campaign running{which} in the catalog of {logs}: give --connect")
+    if len(going) > 1:
+        ids = ", ".join(e.run_id for e in going)
+        raise UserError(f"{len(going)} campaigns running in {logs} ({ids}): choose with --run")
+    return going[0].endpoint, logs / going[0].file
+
+
+def beside(log: Path, role: str) -> str | None:
+    """The ``role`` credentials file an embedded run writes beside ``log``, if it is there."""
+    creds = log.parent / f"{log.name}.{role}.json5"
+    return str(creds) if creds.is_file() else None

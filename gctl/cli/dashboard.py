@@ -1,5 +1,7 @@
-"""``gctl dashboard --connect ENDPOINT`` (a campaign under way) and ``gctl view LOG.mcap`` (a
-finished or crashed one): the dashboard's pages in the browser (gctl.dashboard).
+"""``gctl dashboard [--connect ENDPOINT]`` (a campaign under way; without --connect, the one
+still running in the catalog of ``--logs``, with the credentials files beside its log) and
+``gctl view LOG.mcap`` (a finished or crashed one): the dashboard's pages in the browser
+(gctl.dashboard).
 
 The dashboard follows the run feed with the monitor's credentials (``--zenoh-config``; an
 embedded run writes ``LOG.monitor.json5``); its pause, continue and stop buttons act only when
@@ -18,7 +20,13 @@ from contextlib import ExitStack
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from gctl.cli.common import UserError, read_campaign_log
+from gctl.cli.common import (
+    UserError,
+    add_catalog_options,
+    beside,
+    read_campaign_log,
+    running_campaign,
+)
 
 if TYPE_CHECKING:
     from gctl.dashboard.model import RunView
@@ -32,13 +40,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     dash = subparsers.add_parser(
         "dashboard",
         help="live dashboard of a running campaign in the browser",
-        description="Serve the live pages of the campaign running on the rig at ENDPOINT: the "
+        description="Serve the live pages of the campaign running on the rig at ENDPOINT (or the "
+        "one running in the catalog of --logs): the "
         "current block's ellipse, phases, Phi_r^FC and G converging, Allan deviation, device "
         "states and the run's feed; pause/continue/stop with the operator's credentials.",
     )
     dash.add_argument(
-        "--connect", metavar="ENDPOINT", required=True, help="e.g. tcp/127.0.0.1:7447"
+        "--connect",
+        metavar="ENDPOINT",
+        help="the campaign's Zenoh endpoint, e.g. tcp/127.0.0.1:7447 (default: from the "
+        "catalog of --logs, with the credentials files beside its log)",
     )
+    add_catalog_options(dash, "credentials")
     dash.add_argument("--rig", default="sim", help="rig name in the key space (default sim)")
     dash.add_argument(
         "--zenoh-config",
@@ -131,20 +144,29 @@ def run_dashboard(args: argparse.Namespace) -> int:
 
     _web_stack()
     check_http(args.http)
+    connect, monitor_config, operator_config = (
+        args.connect,
+        args.zenoh_config,
+        args.operator_config,
+    )
+    if connect is None:
+        connect, log = running_campaign(Path(args.logs), args.run)
+        monitor_config = monitor_config or beside(log, "monitor")
+        operator_config = operator_config or beside(log, "operator")
     try:
-        rig, endpoint = check_name(args.rig), check_endpoint(args.connect)
+        rig, endpoint = check_name(args.rig), check_endpoint(connect)
     except ValueError as exc:
         raise UserError(str(exc)) from None
     name = (args.name or getpass.getuser())[:64]
     with ExitStack() as stack:
         try:
             monitor = stack.enter_context(
-                open_session(connect=[endpoint], config_file=args.zenoh_config)
+                open_session(connect=[endpoint], config_file=monitor_config)
             )
             operator = None
-            if args.operator_config:
+            if operator_config:
                 operator = stack.enter_context(
-                    open_session(connect=[endpoint], config_file=args.operator_config)
+                    open_session(connect=[endpoint], config_file=operator_config)
                 )
         except ValueError as exc:
             raise UserError(str(exc)) from None

@@ -12,6 +12,7 @@ import shutil
 import socket
 import subprocess
 import time
+import urllib.request
 from pathlib import Path
 
 from mcap.reader import make_reader
@@ -39,6 +40,23 @@ def _wait_running(logs: Path, timeout_s: float = 90.0) -> catalog.Entry:
     raise AssertionError(f"no running campaign in the catalog of {logs}")
 
 
+def _dashboard_from_the_catalog(logs: Path) -> None:
+    """``gctl dashboard --logs DIR`` finds the endpoint and the monitor's credentials: it gets
+    past the authenticated session (a refused one exits 2) and serves the pages."""
+    argv = [GCTL, "dashboard", "--logs", str(logs), "--http", "127.0.0.1:0"]
+    dash = subprocess.Popen(argv, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        assert dash.stdout is not None
+        line = dash.stdout.readline()
+        m = re.match(r"gctl-dashboard ready (http://127\.0\.0\.1:\d+/)", line)
+        assert m, (line, dash.stderr.read() if dash.poll() is not None and dash.stderr else "")
+        with urllib.request.urlopen(m.group(1), timeout=30) as page:
+            assert page.status == 200
+    finally:
+        dash.terminate()
+        dash.wait(timeout=30)
+
+
 def test_a_run_in_the_catalog_with_its_provenance(tmp_path: Path) -> None:
     plan = tmp_path / "plan.toml"
     plan.write_text(small_plan("catalog", total_shots=1200))
@@ -57,6 +75,7 @@ def test_a_run_in_the_catalog_with_its_provenance(tmp_path: Path) -> None:
         status = gctl("campaign", "status", "--logs", str(tmp_path), "--name", "tester")
         assert status.returncode == 0, status.stderr
         assert "was paus" in status.stdout, status.stdout
+        _dashboard_from_the_catalog(tmp_path)
         resume = gctl("campaign", "continue", "--logs", str(tmp_path), "--name", "tester")
         assert resume.returncode == 0, resume.stderr
         stdout, stderr = run.communicate(timeout=120)

@@ -28,6 +28,8 @@ LOG = Path(__file__).resolve().parents[1] / "data" / "logs" / "run-start-v2.mcap
         (["view", "nosuch.mcap"], "no such log file: nosuch.mcap"),
         (["view", str(LOG), "--http", "localhost"], "invalid HTTP address 'localhost'"),
         (["dashboard", "--connect", "tcp/127.0.0.1"], "invalid endpoint"),
+        (["dashboard", "--logs", "nosuchdir"], "--logs nosuchdir: no such directory"),
+        (["dashboard", "--logs", str(LOG.parent)], "no campaign running in the catalog of"),
         (["campaign", "run", "--dashboard", "nohost:99999"], "invalid HTTP address"),
     ],
 )
