@@ -33,7 +33,8 @@ def copy_log(src: Path | str, recorder: Recorder, skip: Collection[str] = ()) ->
 
 
 def recover(src: Path | str, dst: Path | str) -> tuple[int, str]:
-    """(messages copied, what was skipped or why reading stopped: '' if the source was whole).
+    """(messages copied, what was skipped or why reading stopped: '' if the source was whole);
+    the source's MCAP metadata records (the run's provenance) are copied too.
     LogError (and nothing written) if ``src`` is not an MCAP file."""
     reader = LogReader(Path(src))
     chunks = reader.chunks()
@@ -62,6 +63,8 @@ def recover(src: Path | str, dst: Path | str) -> tuple[int, str]:
                     )
                 writer.add_message(channels[channel_id], log_time, data, publish_time, seq)
                 copied += 1
+        for name, values in reader.result.metadata.items():  # the run's provenance, kept
+            writer.add_metadata(name, values)
         writer.finish()
     damage = [f"{d.reason} at bytes {d.offset}..{d.end}" for d in reader.result.damage]
     return copied, "; ".join(

@@ -220,6 +220,7 @@ class ScanResult:
     registry: Registry = field(default_factory=Registry)
     damage: list[Damage] = field(default_factory=list)
     truncated: str = ""
+    metadata: dict[str, dict[str, str]] = field(default_factory=dict)  # MCAP Metadata records
 
 
 def _resync(mm: mmap.mmap, start: int) -> int | None:
@@ -278,8 +279,10 @@ def scan(mm: mmap.mmap, result: ScanResult) -> Iterator[list[Message]]:
         pending = None
         if (opcode, length) in ((Opcode.DATA_END, 4), (Opcode.FOOTER, 20)):
             break
-        if opcode == Opcode.METADATA and metadata_ok(mm[pos + 9 : end]):
-            pos = end  # the run's provenance for generic tools (gctl.recorder.metadata)
+        record = parse_metadata(mm[pos + 9 : end]) if opcode == Opcode.METADATA else None
+        if record is not None:  # the run's provenance for generic tools (gctl.recorder.metadata)
+            result.metadata[record[0]] = record[1]
+            pos = end
             continue
         if opcode == Opcode.HEADER and pos == len(MAGIC):
             pos = end
@@ -306,23 +309,25 @@ def _release(mm: mmap.mmap, start: int, end: int) -> None:
         mm.madvise(mmap.MADV_DONTNEED, first, (end - first) // mmap.PAGESIZE * mmap.PAGESIZE)
 
 
-def metadata_ok(body: bytes) -> bool:
-    """Whether ``body`` is exactly one Metadata record body: a name and a string map whose
-    lengths end at its end (a damaged chunk whose opcode byte became METADATA is not)."""
+def parse_metadata(body: bytes) -> tuple[str, dict[str, str]] | None:
+    """(name, string map) if ``body`` is exactly one Metadata record body: a name and a string
+    map whose lengths end at its end (a damaged chunk whose opcode byte became METADATA is not);
+    else None."""
+    values: dict[str, str] = {}
     try:
-        _name, pos = _string(body, 0)
+        name, pos = _string(body, 0)
         if pos + 4 > len(body):
-            return False
+            return None
         (n,) = struct.unpack_from("<I", body, pos)
         pos, end = pos + 4, pos + 4 + n
         if end != len(body):
-            return False
+            return None
         while pos < end:
-            _key, pos = _string(body, pos)
-            _value, pos = _string(body, pos)
+            key, pos = _string(body, pos)
+            values[key], pos = _string(body, pos)
     except (ChunkError, struct.error):
-        return False
-    return pos == end
+        return None
+    return (name, values) if pos == end else None
 
 
 def _index_ok(mm: mmap.mmap, pos: int, length: int) -> bool:

@@ -72,8 +72,11 @@ def test_killed_campaign_is_read_recovered_and_resumed(tmp_path: Path) -> None:
     assert recovered.returncode == 0, recovered.stderr
     with fixed.open("rb") as f:
         summary = make_reader(f).get_summary()
+        meta = {m.name: m.metadata for m in make_reader(f).iter_metadata()}
     assert summary is not None and summary.statistics is not None
     assert summary.chunk_indexes  # indexed
+    assert log.run_start is not None and meta["gctl.run"]["run_id"] == log.run_start.run_id
+    assert set(meta["gctl.instruments"]) == {"raman", "source_mass", "coils", "shot"}
     assert read_log(fixed).n_shots == n_crashed and not read_log(fixed).truncated
 
     resumed = tmp_path / "resumed.mcap"
