@@ -1,6 +1,7 @@
 """Shared fixtures: resolved presets and their apparatus models (built once per session). The
 session's field maps go to a cache of its own (GCTL_CACHE_DIR, inherited by the processes the
-tests start), so a run neither reads nor fills the user's cache."""
+tests start and shared by bin/test's pytest-xdist workers; maps are written atomically), so a
+run neither reads nor fills the user's cache."""
 
 from __future__ import annotations
 
@@ -12,7 +13,10 @@ import pytest
 from analysis.model.apparatus import ApparatusModel
 from gctl.config import ApparatusConfig, load_apparatus
 
-os.environ["GCTL_CACHE_DIR"] = tempfile.mkdtemp(prefix="gctl-test-cache-")
+# one cache for the whole run: pytest-xdist's workers inherit the controller's directory
+if "GCTL_TEST_CACHE_DIR" not in os.environ:
+    os.environ["GCTL_TEST_CACHE_DIR"] = tempfile.mkdtemp(prefix="gctl-test-cache-")
+os.environ["GCTL_CACHE_DIR"] = os.environ["GCTL_TEST_CACHE_DIR"]
 
 
 @pytest.fixture(scope="session")
