@@ -49,6 +49,7 @@ class Differences:
     k_sign: int
     t_s: Array
     d_rad: Array  # mean(F phases) - mean(C phases) of the unit, compensation removed
+    var_rad2: Array  # each unit's variance propagated from its blocks' ellipse fits
     unit_blocks: int
     detuning_close_hz: float
     detuning_far_hz: float
@@ -59,9 +60,31 @@ class Differences:
 
     @property
     def std_err_rad(self) -> float:
-        """Standard error from the scatter of independent units (each block used once)."""
+        """The larger of the external and internal standard errors (``standard_error``)."""
         n = self.d_rad.size
-        return float(self.d_rad.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+        external = float(self.d_rad.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
+        return standard_error(external, float(self.var_rad2.sum()), n)
+
+    @property
+    def birge_ratio(self) -> float:
+        """External over internal standard error: ~1 +- 1/sqrt(2 (n - 1)) when the fits'
+        errors describe the scatter."""
+        n = self.d_rad.size
+        internal = math.sqrt(float(self.var_rad2.sum())) / n
+        return float(self.d_rad.std(ddof=1) / math.sqrt(n)) / internal if n > 1 else math.nan
+
+
+def standard_error(external_rad: float, internal_var_sum_rad2: float, n: int) -> float:
+    """Standard error of the mean of ``n`` units: the larger of the external one (their
+    scatter, s / sqrt(n)) and the internal one (sqrt(sum sigma_i^2) / n, propagated from the
+    ellipse fits), as R. T. Birge (Phys. Rev. 40, 207 (1932)) advises: with few units the
+    scatter is itself uncertain by a factor 1 +- 1/sqrt(2 (n - 1)) and can come out far too
+    small; with many it takes over whenever the units scatter more than their fits say
+    (drift, noise the fits do not see). NaN below 1 unit."""
+    if n < 1:
+        return math.nan
+    internal = math.sqrt(internal_var_sum_rad2) / n
+    return internal if math.isnan(external_rad) else max(external_rad, internal)
 
 
 def fit_blocks(log: CampaignLog, method: Method = DEFAULT_METHOD) -> list[BlockPhase]:
@@ -197,8 +220,9 @@ class UnitStream:
     block order (constant work per block): consecutive groups of ``len(pattern)`` blocks
     (FCCF: symmetric in time, so a linear drift cancels), each giving mean(F) - mean(C) after
     removing the model compensation phase of each block's detuning (``compensation_rad(nu)``);
-    a unit with a flagged block is dropped. The mean and its standard error are kept by
-    Welford's update (numerically stable), so the running G costs O(1) per block."""
+    a unit with a flagged block is dropped. The mean and its scatter are kept by Welford's
+    update (numerically stable), with the sum of the units' propagated variances, so the
+    running G costs O(1) per block."""
 
     def __init__(
         self, pattern: str, k_sign: int, compensation_rad: Callable[[float], float]
@@ -209,9 +233,10 @@ class UnitStream:
         self._unit: list[BlockPhase] = []
         self.t_s: list[float] = []
         self.d_rad: list[float] = []
+        self.var_rad2: list[float] = []
         self.detunings_hz = (float("nan"), float("nan"))  # close, far of the last unit
         self.last_phase_rad = float("nan")  # mean ellipse phase of its blocks (drift servo)
-        self._mean = self._m2 = 0.0
+        self._mean = self._m2 = self._var_sum = 0.0
 
     def add(self, b: BlockPhase) -> None:
         self._unit.append(b)
@@ -225,8 +250,11 @@ class UnitStream:
         if not far or not close:
             return
         d = self._corrected(far) - self._corrected(close)
+        var = _mean_variance(far) + _mean_variance(close)
         self.t_s.append(float(np.mean([b.t_mid_s for b in unit])))
         self.d_rad.append(d)
+        self.var_rad2.append(var)
+        self._var_sum += var
         self.detunings_hz = (close[0].detuning_hz, far[0].detuning_hz)
         self.last_phase_rad = float(np.mean([b.fit.phi_rad for b in unit if b.fit]))
         delta = d - self._mean
@@ -247,17 +275,29 @@ class UnitStream:
 
     @property
     def std_err_rad(self) -> float:
-        """Standard error from the scatter of the units (NaN below 2)."""
+        """The larger of the external and internal standard errors (``standard_error``)."""
         n = len(self.d_rad)
-        return math.sqrt(self._m2 / (n - 1) / n) if n > 1 else float("nan")
+        external = math.sqrt(self._m2 / (n - 1) / n) if n > 1 else math.nan
+        return standard_error(external, self._var_sum, n)
 
     def differences(self) -> Differences | None:
         if not self.d_rad:
             return None
         nu_c, nu_f = self.detunings_hz
         return Differences(
-            self.k_sign, np.array(self.t_s), np.array(self.d_rad), self.size, nu_c, nu_f
+            self.k_sign,
+            np.array(self.t_s),
+            np.array(self.d_rad),
+            np.array(self.var_rad2),
+            self.size,
+            nu_c,
+            nu_f,
         )
+
+
+def _mean_variance(bs: list[BlockPhase]) -> float:
+    """Variance of the mean phase of ``bs`` from their fits' phase errors."""
+    return sum(b.fit.phi_std_rad**2 for b in bs if b.fit) / len(bs) ** 2
 
 
 def measurement_order(phases: list[BlockPhase], k_sign: int) -> list[BlockPhase]:

@@ -93,7 +93,8 @@ class CampaignResult:
         for d in self.differences:
             lines.append(
                 f"Phi_r^FC (k {d.k_sign:+d}) = {d.mean_rad:+.7f} +- {d.std_err_rad:.7f} rad "
-                f"from {d.d_rad.size} units of {d.unit_blocks} blocks"
+                f"from {d.d_rad.size} units of {d.unit_blocks} blocks "
+                f"(scatter / fit errors {d.birge_ratio:.2f})"
             )
         lines += [f"problem: {p}" for p in self.problems]
         if self.g is not None:

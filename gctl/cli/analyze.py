@@ -119,6 +119,7 @@ def result_json(result: Any) -> dict[str, Any]:
                 "phi_rad": d.mean_rad,
                 "phi_std_rad": d.std_err_rad,
                 "n_units": int(d.d_rad.size),
+                "birge_ratio": d.birge_ratio,
                 "detuning_close_hz": d.detuning_close_hz,
                 "detuning_far_hz": d.detuning_far_hz,
             }

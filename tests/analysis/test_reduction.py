@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from analysis.blocks import BlockPhase, reduce_scan, unit_differences
+from analysis.blocks import BlockPhase, UnitStream, measurement_order, reduce_scan, unit_differences
 from analysis.ellipse import EllipseFit
 from analysis.gvalue import AnalysisSettings, CampaignModel, extract_g, format_g
 from gctl.config import ApparatusConfig
@@ -16,9 +16,58 @@ def fit(phi: float, std: float = 1e-3) -> EllipseFit:
 
 
 def block(
-    i: int, kind: str, pos: str, nu: float, t: float, phi: float, k: int = 1, flag: str = ""
+    i: int,
+    kind: str,
+    pos: str,
+    nu: float,
+    t: float,
+    phi: float,
+    k: int = 1,
+    flag: str = "",
+    std: float = 1e-3,
 ) -> BlockPhase:
-    return BlockPhase(i, kind, pos, nu, k, t, 100, fit(phi), flag)
+    return BlockPhase(i, kind, pos, nu, k, t, 100, fit(phi, std), flag)
+
+
+def fccf_blocks(n_units: int, noise_rad: float, std_rad: float, seed: int) -> list[BlockPhase]:
+    """FCCF units whose block phases scatter by ``noise_rad`` while their fits say ``std_rad``."""
+    rng = np.random.default_rng(seed)
+    return [
+        block(
+            i,
+            "measure",
+            "far" if "FCCF"[i % 4] == "F" else "close",
+            0.0,
+            10.0 * i,
+            1.5 + noise_rad * rng.standard_normal(),
+            std=std_rad,
+        )
+        for i in range(4 * n_units)
+    ]
+
+
+def test_the_standard_error_is_the_larger_of_scatter_and_fit_errors() -> None:
+    """Birge: a unit's fit-propagated error is sqrt(2 (sigma_b^2 / 4) + ...) = sigma_b for
+    FCCF (two blocks per position); units that agree perfectly still carry sigma_b / sqrt(n),
+    units scattering 3x their fits carry their scatter, and the running stream agrees with
+    the offline reduction."""
+    sigma_b = 2e-3
+    quiet = unit_differences(fccf_blocks(8, 0.0, sigma_b, 0), "FCCF", 1, {0.0: 0.0})
+    assert quiet is not None and quiet.d_rad.std() == 0.0
+    assert quiet.std_err_rad == pytest.approx(sigma_b / np.sqrt(8), rel=1e-12)
+    assert quiet.birge_ratio == 0.0
+    one = unit_differences(fccf_blocks(1, 0.0, sigma_b, 0), "FCCF", 1, {0.0: 0.0})
+    assert one is not None and one.std_err_rad == pytest.approx(sigma_b, rel=1e-12)
+    noisy_blocks = fccf_blocks(400, 3 * sigma_b, sigma_b, 1)
+    noisy = unit_differences(noisy_blocks, "FCCF", 1, {0.0: 0.0})
+    assert noisy is not None
+    external = noisy.d_rad.std(ddof=1) / np.sqrt(400)
+    assert noisy.std_err_rad == pytest.approx(external, rel=1e-12)
+    assert noisy.birge_ratio == pytest.approx(3.0, rel=3 * 0.035)  # 1/sqrt(2 * 399)
+    stream = UnitStream("FCCF", 1, lambda _nu: 0.0)
+    for b in measurement_order(noisy_blocks, 1):
+        stream.add(b)
+    assert stream.std_err_rad == pytest.approx(noisy.std_err_rad, rel=1e-9)
 
 
 def test_fccf_units_cancel_a_linear_drift() -> None:
