@@ -338,12 +338,31 @@ def _drawn_truth(setup: _Setup) -> dict[str, Any] | None:
 def _blind(setup: _Setup, run_id: str, key_file: str | None, embedded: bool) -> Blinding | None:
     """With ``--blind KEY.pub``: the setup's config blinded (gctl.blinding), the factor sealed
     for the key; an embedded simulator keeps the true densities as truth overrides (before
-    the user's, which win), so the simulated instrument is the real apparatus."""
-    if key_file is None:
-        return None
-    from gctl.blinding import blind, load_public_key
+    the user's, which win), so the simulated instrument is the real apparatus. A plan's
+    ``blind_key_sha256`` makes the key required (and that key); a resumed run keeps its log's
+    blinding."""
+    from analysis.blinding import is_blinded
+    from gctl.blinding import blind, key_sha256, load_public_key
 
-    blinded = blind(setup.cfg, load_public_key(key_file), run_id)
+    pinned = setup.plan.blind_key_sha256
+    if setup.resumed is not None and setup.resumed.run_start is not None:
+        if pinned and not is_blinded(setup.resumed.run_start):
+            raise UserError(f"plan {setup.plan.name!r} must run blinded, but the log is not")
+        return None  # the resumed log's blinding holds
+    if key_file is None:
+        if pinned:
+            raise UserError(
+                f"plan {setup.plan.name!r} must run blinded: give --blind KEY.pub "
+                f"(the public key with sha256 {pinned})"
+            )
+        return None
+    key = load_public_key(key_file)
+    if pinned and key_sha256(key) != pinned:
+        raise UserError(
+            f"--blind {key_file} is not the blinding key of plan {setup.plan.name!r} "
+            f"(its sha256 is {key_sha256(key)}, the plan's {pinned})"
+        )
+    blinded = blind(setup.cfg, key, run_id)
     setup.cfg = blinded.cfg
     if embedded:
         setup.truth_overrides = [*blinded.truth_overrides(), *setup.truth_overrides]

@@ -110,6 +110,12 @@ class CampaignPlan(Strict):
     )
     model_seed: int = Field(0, ge=0, description="seed of the model's atom samples")
     backend_seed: int = Field(0, ge=0, description="noise seed of an embedded simulator")
+    blind_key_sha256: str | None = Field(
+        None,
+        pattern="^[0-9a-f]{64}$",
+        description="the run must be blinded (--blind) for the public key with this SHA-256 "
+        "(gctl blind keygen prints it): the lab's policy in the plan, not the operator's memory",
+    )
     calibration: bool = Field(
         False,
         description="a calibration run (e.g. Delta nu_0 scans only) that is not meant to give "

@@ -10,6 +10,7 @@ reader and the recorder, not with the unblinding code)."""
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 import re
 import stat
@@ -57,13 +58,20 @@ def g_of(analysis: dict) -> float:
     return float(analysis["G"]["G_m3_kg_s2"])
 
 
+def public_sha256(pub: Path) -> str:
+    """SHA-256 of the raw public key in a .pub file."""
+    raw = base64.b64decode(json.loads(pub.read_text())["public_key_b64"])
+    return hashlib.sha256(raw).hexdigest()
+
+
 def test_blinded_campaign_analysis_and_unblinding(tmp_path: Path) -> None:
     keys = gctl("blind", "keygen", "--out", str(tmp_path / "lab"))
     assert keys.returncode == 0, keys.stderr
     pub, key = tmp_path / "lab.pub", tmp_path / "lab.key"
     assert stat.S_IMODE(key.stat().st_mode) == 0o600
-    plan = tmp_path / "plan.toml"
-    plan.write_text(small_plan("blind", shots_per_point=60, total_shots=800))
+    plan = tmp_path / "plan.toml"  # pinned to the key (the other test: refused without it)
+    pinned = f'blind_key_sha256 = "{public_sha256(pub)}"\n'
+    plan.write_text(pinned + small_plan("blind", shots_per_point=60, total_shots=800))
     log = tmp_path / "run.mcap"
     argv = ["campaign", "run", str(plan), "--out", str(log), "--blind", str(pub), "--json"]
     argv += FAST_SIM
@@ -206,3 +214,29 @@ def test_a_resumed_blinded_campaign_stays_blinded(tmp_path: Path) -> None:
     opened = gctl("unblind", str(resumed), "--key", str(tmp_path / "lab.key"), "--json", *ATOMS)
     assert opened.returncode == 0, opened.stderr
     assert json.loads(opened.stdout)["true_values"] == blinded.true
+
+
+def test_a_plan_that_pins_a_key_runs_blinded_or_not_at_all(tmp_path: Path) -> None:
+    """``blind_key_sha256`` in the plan: no --blind, or another key, is one line and exit 2
+    before anything runs (no log)."""
+    keys = [
+        json.loads(gctl("blind", "keygen", "--out", str(tmp_path / n), "--json").stdout)
+        for n in ("lab", "other")
+    ]
+    lab_sha = public_sha256(Path(keys[0]["public_key"]))
+    plan = tmp_path / "plan.toml"
+    plan.write_text(f'blind_key_sha256 = "{lab_sha}"\n' + small_plan("pinned", 60, 800))
+    log = tmp_path / "run.mcap"
+    run = ["campaign", "run", str(plan), "--out", str(log), *FAST_SIM, "--no-progress"]
+    for extra, message in (
+        (
+            [],
+            "plan 'pinned' must run blinded: give --blind KEY.pub (the public key with "
+            f"sha256 {lab_sha})",
+        ),
+        (["--blind", keys[1]["public_key"]], "is not the blinding key of plan 'pinned'"),
+    ):
+        done = gctl(*run, *extra)
+        assert done.returncode == 2, done.stderr
+        assert message in done.stderr and len(done.stderr.strip().splitlines()) == 1
+        assert not log.exists()
