@@ -23,7 +23,7 @@ import numpy as np
 from bokeh.document import Document
 from bokeh.layouts import column, row
 from bokeh.models import ColumnDataSource
-from bokeh.models.annotations import Title
+from bokeh.models.annotations import LegendItem, Title
 from bokeh.models.widgets import Button, Checkbox, DataTable, Div, Slider, TableColumn
 from bokeh.plotting import figure
 
@@ -283,6 +283,8 @@ class Pages:
         if g_new:
             self._stream_convergence(g_new)
         self._refresh_allan()
+        for fig in (self.phase_fig, self.phi_fig, self.allan_fig):
+            _legend_follows_data(fig)
         if feed:
             self.feed_src.stream(
                 {
@@ -451,3 +453,14 @@ def make_document(view: RunView, control: Control | None) -> Callable[[Document]
         Pages(doc, view, control)
 
     return build
+
+
+def _legend_follows_data(fig: figure) -> None:
+    """Show a legend entry only once its plot has data (no "k -1" without k reversal)."""
+    for item in fig.legend.items:
+        if isinstance(item, LegendItem):
+            item.visible = any(
+                isinstance(src := r.data_source, ColumnDataSource)
+                and len(next(iter(src.data.values()), []))
+                for r in item.renderers
+            )

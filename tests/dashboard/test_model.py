@@ -96,3 +96,22 @@ def test_blinded_numbers_are_marked_on_every_line() -> None:
     assert g.startswith("G = ") and "BLINDED" not in g
     assert blinded.g_text(6.6743e-11, 1e-15, 6.6743e-11) == f"BLINDED {g}"
     assert blinded.phi_fc_text(1, 1.35, 1e-4).startswith("BLINDED Phi_r^FC (k +1)")
+
+
+def test_legend_lists_only_what_is_plotted() -> None:
+    """A run without k reversal: no "k -1" entry beside the curves of k +1."""
+    import pytest
+
+    pytest.importorskip("bokeh", reason="the dashboard extra (pip install 'gctl[dashboard]')")
+    from bokeh.document import Document
+
+    from gctl.dashboard.pages import Pages
+
+    log = read_log(LOG)
+    pages = Pages(Document(), RunView.from_log(log), None)
+    pages.refresh(force=True)
+    for fig in (pages.phi_fig, pages.allan_fig):
+        shown = {item.label.value: item.visible for item in fig.legend.items}
+        assert shown["k +1"] and not shown["k -1"], shown
+    phases = {item.label.value: item.visible for item in pages.phase_fig.legend.items}
+    assert phases["close measure"] and phases["far measure"], phases
