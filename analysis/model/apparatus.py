@@ -218,16 +218,23 @@ class ApparatusModel:
         if num.gravity_method == "fast":
             return GravitySource(cyl, "fast", exact, fast=FastField(cyl, exact.G_m3_kg_s2))
         z_lo, z_hi = self._trajectory_range_m()
-        fmap, map_key = cached_build(
-            exact,
-            z_lo,
-            z_hi,
-            num.fieldmap_order,
-            num.fieldmap_nodes,
-            num.fieldmap_segment_m,
-            num.fieldmap_r_max_m,
-        )
-        compiled = CompiledFieldMap(fmap)
+        try:
+            fmap, map_key = cached_build(
+                exact,
+                z_lo,
+                z_hi,
+                num.fieldmap_order,
+                num.fieldmap_nodes,
+                num.fieldmap_segment_m,
+                num.fieldmap_r_max_m,
+                num.fieldmap_harmonic_m_max,
+            )
+        except ValueError as err:  # a source the near-axis series cannot describe
+            log.warning(
+                "no field map (%s); using the exact element sum for the %s position", err, position
+            )
+            return GravitySource(cyl, "exact", exact)
+        compiled = CompiledFieldMap(fmap, num.fieldmap_r_max_m)
         check = ("map check", map_key, self._probe_atoms(), self.timing, self.quadrature)
         worst = cached_float(
             (*check, self.m_over_hbar_s_m2),

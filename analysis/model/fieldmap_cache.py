@@ -31,12 +31,13 @@ from typing import IO, Any
 
 import numpy as np
 
-from analysis.model import cylinder, fieldmap, gravity
-from analysis.model.fieldmap import FieldMap
+from analysis.model import cylinder, fieldmap, gravity, harmonics
+from analysis.model.fieldmap import FieldMap, Harmonic
 from analysis.model.gravity import ExactField
 
 ENV = "GCTL_CACHE_DIR"
-_CODE = (fieldmap, gravity, cylinder)  # the modules whose results a map holds (and theirs)
+# the modules whose results a map holds (and theirs)
+_CODE = (fieldmap, gravity, cylinder, harmonics)
 PROJECT = ("analysis", "gctl", "sim_backend")  # top-level packages whose code keys results
 
 
@@ -128,17 +129,24 @@ def _load(path: Path, G_m3_kg_s2: float) -> FieldMap | None:
             head = data["head"]
             n = int(head[2])
             coefficients = tuple(np.ascontiguousarray(data[f"c{k}"]) for k in range(n))
+            harms = []
+            for i, (m, seg, n_h) in enumerate(data["harmonics"]):
+                terms = tuple(np.ascontiguousarray(data[f"h{i}_{k}"]) for k in range(int(n_h)))
+                harms.append(Harmonic(int(m), float(seg), terms))
     except (OSError, EOFError, KeyError, ValueError, IndexError, zipfile.BadZipFile):
         return None
     if head[3] != G_m3_kg_s2:
         return None
-    return FieldMap(float(head[0]), float(head[1]), coefficients, G_m3_kg_s2)
+    return FieldMap(float(head[0]), float(head[1]), coefficients, G_m3_kg_s2, tuple(harms))
 
 
 def _save_map(out: IO[bytes], fmap: FieldMap) -> None:
     head = np.array([fmap.z_min_m, fmap.segment_m, len(fmap.coefficients), fmap.G_m3_kg_s2])
     arrays: dict[str, Any] = {f"c{k}": c for k, c in enumerate(fmap.coefficients)}
-    np.savez(out, head=head, **arrays)
+    index = np.array([[h.m, h.segment_m, len(h.coefficients)] for h in fmap.harmonics])
+    for i, h in enumerate(fmap.harmonics):
+        arrays |= {f"h{i}_{k}": c for k, c in enumerate(h.coefficients)}
+    np.savez(out, head=head, harmonics=index.reshape(-1, 3), **arrays)
 
 
 def _store(path: Path, write: Callable[[IO[bytes]], None]) -> None:
@@ -162,16 +170,18 @@ def cached_build(
     nodes: int,
     segment_m: float,
     r_max_m: float,
+    harmonic_m_max: int = 0,
 ) -> tuple[FieldMap, str]:
     """``FieldMap.build(...)``, read from the cache when it holds this map; and the map's key."""
     args = (z_min_m, z_max_m, order, nodes, segment_m, r_max_m)
-    key = key_of((field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *args), _CODE)
+    parts = (field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *args, harmonic_m_max)
+    key = key_of(parts, _CODE)
     path = _path(f"{key}.npz")
     if path is not None and path.exists():
         hit = _load(path, field.G_m3_kg_s2)
         if hit is not None:
             return hit, key
-    fmap = FieldMap.build(field, *args)
+    fmap = FieldMap.build(field, *args, harmonic_m_max=harmonic_m_max)
     if path is not None:
         with contextlib.suppress(OSError):  # a read-only or full cache costs time, not results
             _store(path, lambda out: _save_map(out, fmap))

@@ -214,11 +214,14 @@ class Numerics(Strict):
     gravity_method: Literal["fieldmap", "exact", "fast"] = Field(
         "fieldmap", description="fieldmap: on-axis series in r; exact: element sum; fast: paper"
     )
-    fieldmap_order: int = Field(3, ge=1, le=4, description="highest r^(2n) term of the series")
+    fieldmap_order: int = Field(6, ge=1, le=8, description="highest r^(2n) term of the series")
+    fieldmap_harmonic_m_max: int = Field(
+        12, ge=0, le=24, description="highest azimuthal order w^m of the map (0: axisymmetric)"
+    )
     fieldmap_nodes: int = Field(16, ge=4, le=400, description="Chebyshev nodes per segment")
     fieldmap_segment_m: float = Field(0.01, gt=0.0005, le=1.0)
     fieldmap_r_max_m: float = Field(
-        0.01, gt=0, le=0.05, description="largest distance from the axis the map serves"
+        0.05, gt=0, le=0.1, description="largest distance from the axis the map serves"
     )
     fieldmap_margin_m: float = Field(
         0.06, gt=0, le=1.0, description="map range beyond the nominal trajectories"

@@ -8,6 +8,7 @@ import pytest
 from analysis.model.apparatus import ApparatusModel, cylinders_at
 from analysis.model.gravity import ExactField
 from analysis.model.interferometer import potential_phase_rad
+from analysis.model.phase_tables import TOLERANCE_RAD
 from analysis.model.trajectories import Atoms, Quadrature
 from gctl.config import ApparatusConfig, load_apparatus
 
@@ -60,28 +61,33 @@ def test_presets_geometry(cfg1: ApparatusConfig, cfg2: ApparatusConfig) -> None:
         assert np.allclose(c.barycenter_m(), 0.0, atol=1e-12)
 
 
+def tail_atoms(model: ApparatusModel, cloud: str) -> Atoms:
+    """The thermal tails: starts 3 sigma off the axis and 3 sigma off in height, radial
+    velocities of 4.5 sigma (2.5e-4 of a Gaussian cloud beyond), in 16 directions 15 degrees
+    apart (both signs of config I's cos 6 phi), vertical velocities 3 sigma; they end up to
+    4.9 cm from the axis."""
+    rows = []
+    for k in range(8):
+        phi, s = np.deg2rad(15 * k), 1 if k % 2 else -1
+        c, t = 4.5 * np.cos(phi), 4.5 * np.sin(phi)
+        rows += [[3 * np.cos(phi), 3 * np.sin(phi), 3 * s, c, t, -3 * s]]
+        rows += [[-3 * np.sin(phi), 3 * np.cos(phi), -3 * s, c, t, 3 * s]]
+    return model.atoms_from_normals(cloud, np.array(rows).T)  # type: ignore[arg-type]
+
+
 @pytest.mark.parametrize("preset", ["config1", "config2"])
-def test_fieldmap_matches_exact_over_cloud_region(preset: str, request) -> None:  # type: ignore[no-untyped-def]
-    """Issue requirement: < 10 nrad for atoms within 5 mm of the axis."""
+def test_fieldmap_matches_exact_sum_per_atom(preset: str, request) -> None:  # type: ignore[no-untyped-def]
+    """Issue #18: < 1e-9 rad per atom against the exact element sum, for atoms of both clouds
+    drawn as the Monte Carlo draws them and for the thermal tails (max over all of them; the
+    exact sum is slow for config I's 194 cylinders, hence the few drawn atoms)."""
     model = request.getfixturevalue("model1" if preset == "config1" else "model2")
     assert model.source("close").method == "fieldmap"
-    for atoms in cloud_region_atoms(model, 6):
-        diff = model.source_phase_rad(atoms, "close") - exact_phase(model, atoms)
-        assert np.abs(diff).max() < 10e-9
-
-
-def test_fieldmap_for_thermal_atoms(model1: ApparatusModel, model2: ApparatusModel) -> None:
-    """Thermal atoms reach ~3 cm from the axis. Config II is axisymmetric: the series (to r^6)
-    holds per atom. Config I's hexagonal r^6 cos(6 phi) harmonic (not in the map) reaches
-    ~1 urad per atom but flips sign under a 30-degree rotation, so it cancels in the average
-    of any cloud symmetric about the axis."""
-    for atoms in hot_atoms(model2):
-        diff = model2.source_phase_rad(atoms, "close") - exact_phase(model2, atoms)
-        assert np.abs(diff).max() < 10e-9
-    for atoms in hot_atoms(model1):
-        diff = model1.source_phase_rad(atoms, "close") - exact_phase(model1, atoms)
-        assert np.abs(diff).max() < 5e-6
-        assert abs(diff.mean()) < 10e-9
+    rng = np.random.default_rng(18)
+    n_drawn = 6 if preset == "config1" else 40
+    for cloud in ("upper", "lower"):
+        for atoms in (model.sample_atoms(cloud, rng, n_drawn), tail_atoms(model, cloud)):
+            diff = model.source_phase_rad(atoms, "close") - exact_phase(model, atoms)
+            assert np.abs(diff).max() < 1e-9
 
 
 def test_paper_radial_expansion_for_config2(model2: ApparatusModel) -> None:
@@ -100,13 +106,19 @@ def test_paper_radial_expansion_for_config2(model2: ApparatusModel) -> None:
 
 
 def test_compiled_kernel_equals_numpy_fieldmap(model1: ApparatusModel) -> None:
+    """The phase tables drop, per term, at most TOLERANCE_RAD (their bound); the numpy path
+    integrates the same map node by node."""
     src = model1.source("close")
-    for atoms in cloud_region_atoms(model1, 8):
+    n_terms = len(src.compiled.tables(model1.timing, model1.quadrature, 1.0).terms.m)
+    for atoms in [*cloud_region_atoms(model1, 8), *hot_atoms(model1)]:
         numpy_path = potential_phase_rad(
             src.compiled.fmap, atoms, model1.timing, model1.quadrature, model1.m_over_hbar_s_m2
         )
         np.testing.assert_allclose(
-            model1.source_phase_rad(atoms, "close"), numpy_path, rtol=0, atol=1e-12
+            model1.source_phase_rad(atoms, "close"),
+            numpy_path,
+            rtol=0,
+            atol=n_terms * TOLERANCE_RAD,
         )
 
 

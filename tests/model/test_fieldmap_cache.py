@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from analysis.model import cylinder, fieldmap, fieldmap_cache, gravity
+from analysis.model import cylinder, fieldmap, fieldmap_cache, gravity, harmonics
 from analysis.model.apparatus import ApparatusModel
 from analysis.model.fieldmap import FieldMap
 from analysis.model.fieldmap_cache import cached_build, cached_float, code_modules, key_of
@@ -38,9 +38,28 @@ def cache(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
 
 
 def _same(a: FieldMap, b: FieldMap) -> bool:
-    return (a.z_min_m, a.segment_m, a.G_m3_kg_s2) == (b.z_min_m, b.segment_m, b.G_m3_kg_s2) and all(
-        x.tobytes() == y.tobytes() for x, y in zip(a.coefficients, b.coefficients, strict=True)
-    )
+    def series(f: FieldMap) -> list[bytes]:
+        out = [c.tobytes() for c in f.coefficients]
+        for h in f.harmonics:
+            out += [repr((h.m, h.segment_m)).encode(), *(c.tobytes() for c in h.coefficients)]
+        return out
+
+    head = (a.z_min_m, a.segment_m, a.G_m3_kg_s2) == (b.z_min_m, b.segment_m, b.G_m3_kg_s2)
+    return head and series(a) == series(b)
+
+
+def test_map_with_harmonics_round_trips(cache: Path) -> None:
+    """Three cylinders 120 degrees apart: harmonics m = 3, 6 (complex: phi0 = 10 deg)."""
+    phi = np.deg2rad(10.0 + np.array([0.0, 120.0, 240.0]))
+    one = np.ones(3)
+    cyl = Cylinders(0.2 * np.cos(phi), 0.2 * np.sin(phi), 0 * one, 0.05 * one, 0.1 * one, 1e4 * one)
+    field = ExactField(cyl, 6.674e-11)
+    built, key = cached_build(field, *ARGS, 6)
+    assert [h.m for h in built.harmonics] == [3, 6]
+    assert np.abs(built.harmonics[0].coefficients[0].imag).max() > 0
+    loaded, again = cached_build(field, *ARGS, 6)
+    assert again == key and _same(loaded, built)
+    assert cached_build(field, *ARGS, 3)[1] != key
 
 
 def test_loaded_map_is_the_built_one(field: ExactField, cache: Path, monkeypatch) -> None:
@@ -61,8 +80,8 @@ def test_key_follows_geometry_arguments_and_code(field: ExactField, cache: Path)
     moved = replace(field.cylinders, z_m=field.cylinders.z_m + 1e-12)
     assert cached_build(ExactField(moved, field.G_m3_kg_s2), *ARGS)[1] != key
     assert cached_build(field, *ARGS[:-1], 0.011)[1] != key
-    parts = (field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *ARGS)
-    assert key_of(parts, (fieldmap, gravity, cylinder)) == key
+    parts = (field.cylinders, field.G_m3_kg_s2, field.n_azimuth, *ARGS, 0)
+    assert key_of(parts, (fieldmap, gravity, cylinder, harmonics)) == key
     assert key_of(parts, (cylinder,)) != key  # other code, other key
 
 
@@ -104,7 +123,7 @@ def test_code_is_every_project_module_imported_transitively() -> None:
     geometry are in a map's code; imports inside functions count too; numpy does not."""
     assert set(code_modules((fieldmap, gravity, cylinder))) == {
         f"analysis.model.{m}"
-        for m in ("fieldmap", "gravity", "cylinder", "geometry", "trajectories")
+        for m in ("fieldmap", "gravity", "cylinder", "harmonics", "geometry", "trajectories")
     }
     from analysis import ellipse
 
