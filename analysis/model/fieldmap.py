@@ -61,13 +61,13 @@ def chebyshev_coefficients(values: Series) -> Series:
 
 
 def _clenshaw(coef: Series, u: Array) -> Series:
-    """sum_j coef[:, j] T_j(u) for per-point coefficient rows ``coef`` of shape (P, n)."""
+    """sum_j coef[j] T_j(u) for per-point coefficients ``coef`` of shape (n, P)."""
     b1 = np.zeros_like(u)
     b2 = np.zeros_like(u)
     two_u = 2.0 * u
-    for j in range(coef.shape[1] - 1, 0, -1):
-        b1, b2 = coef[:, j] + two_u * b1 - b2, b1
-    return coef[:, 0] + u * b1 - b2
+    for j in range(coef.shape[0] - 1, 0, -1):
+        b1, b2 = coef[j] + two_u * b1 - b2, b1
+    return coef[0] + u * b1 - b2
 
 
 def _truncated(c: Series, weight: float, tolerance: float) -> Series:
@@ -87,7 +87,7 @@ def _segment_eval(coef: Series, z0: float, seg_m: float, z: Array) -> Series:
             f"got z in [{z.min():.4f}, {z.max():.4f}] m"
         )
     seg = np.clip(np.floor(t).astype(np.intp), 0, n_seg - 1)
-    return _clenshaw(coef[seg], 2.0 * (t - seg) - 1.0)
+    return _clenshaw(coef.T[:, seg], 2.0 * (t - seg) - 1.0)  # (n, P): rows contiguous
 
 
 @dataclass(frozen=True)

@@ -37,6 +37,7 @@ from analysis.model.fieldmap import FieldMap, chebyshev_coefficients, laplace_we
 from analysis.model.trajectories import Quadrature, Timing
 
 Array = NDArray[np.float64]
+Block = tuple[Array, int, int]  # a term's coefficients in a cell, its d_cap, its parts
 DZ_M = 0.01  # cell size in z0
 DV_M_S = 0.01  # cell size in vz
 DEGREE = 8  # highest total degree in (X, Y)
@@ -103,68 +104,78 @@ class PhaseTables:
         present = np.zeros(int(key.max()) + 1, bool)
         present[key] = True
         lut = np.full(present.size, -1, np.int64)
-        for k in np.flatnonzero(present):
-            cell = (lo_z + int(k) // n_v, lo_v + int(k) % n_v)
-            if cell not in self.cells:
-                self._add(cell)
-            lut[k] = self.cells[cell]
+        wanted = [(lo_z + int(k) // n_v, lo_v + int(k) % n_v) for k in np.flatnonzero(present)]
+        new = [c for c in wanted if c not in self.cells]
+        if new:
+            self._append(self._build(new))  # raises before any cell is added
+            self.cells |= {c: len(self.cells) + k for k, c in enumerate(new)}
+        lut[np.flatnonzero(present)] = [self.cells[c] for c in wanted]
         return lut[key]
 
-    def _add(self, cell: tuple[int, int]) -> None:
-        blocks, tail = self._build(*cell)
-        layout = np.zeros((len(blocks), 3), np.int64)
+    def _append(self, built: list[tuple[list[Block], Array]]) -> None:
+        """Add cells (in the order of their rows) to the flat arrays."""
+        layouts, arrays = [], [self.coef]
         start = self.coef.size
-        for e, (block, d_cap, n_parts) in enumerate(blocks):
-            layout[e] = (start, d_cap, n_parts)
-            start += block.size
-        self.coef = np.concatenate([self.coef, *(b for b, _, _ in blocks)])
-        self.layout = np.concatenate([self.layout, layout[None]])
-        self.tail = np.concatenate([self.tail, tail[None]])
-        self.cells[cell] = self.layout.shape[0] - 1
+        for blocks, _ in built:
+            layout = np.zeros((len(blocks), 3), np.int64)
+            for e, (block, d_cap, n_parts) in enumerate(blocks):
+                layout[e] = (start, d_cap, n_parts)
+                start += block.size
+                arrays.append(block)
+            layouts.append(layout)
+        self.coef = np.concatenate(arrays)
+        self.layout = np.concatenate([self.layout, np.stack(layouts)])
+        self.tail = np.concatenate([self.tail, np.stack([t for _, t in built])])
 
-    def _build(self, iz: int, iv: int) -> tuple[list[tuple[Array, int, int]], Array]:
-        """One cell: per term, its block of coefficients, d_cap and parts; and its tails."""
-        tm, fmap, terms = self.timing, self.fmap, self.terms
+    def _build(self, cells: list[tuple[int, int]]) -> list[tuple[list[Block], Array]]:
+        """Cells, all in one pass: per cell, per term its block of coefficients, d_cap and
+        parts; and the cell's tails."""
+        tm, fmap, terms, w = self.timing, self.fmap, self.terms, self.quad.w_s
         nodes = DEGREE + 1
         u = np.cos(np.pi * (np.arange(nodes) + 0.5) / nodes)
-        z0 = iz * DZ_M + 0.5 * DZ_M * u[:, None, None]
-        vz = iv * DV_M_S + 0.5 * DV_M_S * u[None, :, None]
-        t = self.quad.t_s[None, None, :]
-        z = z0 + vz * t - 0.5 * tm.g_m_s2 * t * t
+        iz, iv = (np.array(c, float)[:, None, None, None] for c in zip(*cells, strict=True))
+        z0 = iz * DZ_M + 0.5 * DZ_M * u[None, :, None, None]
+        vz = iv * DV_M_S + 0.5 * DV_M_S * u[None, None, :, None]
+        t = self.quad.t_s[None, None, None, :]
+        z = z0 + vz * t - 0.5 * tm.g_m_s2 * t * t  # (cell, X, Y, node)
         za = z + tm.v_rec_m_s * np.minimum(t, tm.T_s)
         zb = z + tm.v_rec_m_s * np.maximum(t - tm.T_s, 0.0)
         tau = self.quad.t_s / (2.0 * tm.T_s)
-        exps = basis_exponents()
-        total_degree = np.add.outer(np.arange(nodes), np.arange(nodes))
-        blocks = []
-        tail = np.zeros(self.tail.shape[1:])
+        ia, ib = (np.array(v) for v in zip(*basis_exponents(), strict=True))
+        degree_of = np.add.outer(np.arange(nodes), np.arange(nodes)).ravel()
+        by_degree = (degree_of[:, None] == np.arange(2 * nodes - 1)[None, :]).astype(float)
+        n_cells = len(cells)
+        tails = np.zeros((n_cells, *self.tail.shape[1:]))
+        blocks: list[list[Block]] = [[] for _ in cells]
         for e, (m, n, h) in enumerate(zip(terms.m, terms.n, terms.harmonic, strict=True)):
             diff: NDArray[Any]
             if h < 0:
                 diff = fmap.axis_derivative(za, n) - fmap.axis_derivative(zb, n)
             else:
                 diff = fmap.harmonic_derivative(za, h, n) - fmap.harmonic_derivative(zb, h, n)
-            # per node j: the interpolant of Delta F_e, f[j, a, b] T_a(X) T_b(Y)
-            f = chebyshev_coefficients(np.moveaxis(diff, 2, 0))  # along Y
-            f = chebyshev_coefficients(f.swapaxes(1, 2)).swapaxes(1, 2)  # along X
+            # per cell and node j: the interpolant of Delta F_e, f[c, j, a, b] T_a(X) T_b(Y)
+            f = chebyshev_coefficients(np.moveaxis(diff, 3, 1))  # along Y
+            f = chebyshev_coefficients(f.swapaxes(2, 3)).swapaxes(2, 3)  # along X
             # |h_e| <= |a_mn| r^(m+2n) on a path within r of the axis, |T_a T_b| <= 1: the
             # most the terms of total degree > d can add to a phase, at r = r_max
             h_max = self.m_over_hbar_s_m2 * abs(laplace_weight(m, n)) * self.r_max_m ** (m + 2 * n)
-            size = h_max * np.einsum("j,jab->ab", self.quad.w_s, np.abs(f))
-            tail[e, : DEGREE + 1] = [size[total_degree > d].sum() for d in range(DEGREE + 1)]
-            tail[e, DEGREE + 1] = size[total_degree <= DEGREE].sum()  # the whole term
-            below = np.flatnonzero(tail[e, : DEGREE + 1] <= TOLERANCE_RAD)
-            d_cap = int(below[0]) if below.size else DEGREE
-            scale = -self.m_over_hbar_s_m2 * laplace_weight(m, n)
-            powers = tau[None, :] ** np.arange(m + 2 * n + 1)[:, None]  # (p, j)
-            cheb = scale * np.einsum("pj,jab->pab", powers * self.quad.w_s, f)
-            cnt = (d_cap + 1) * (d_cap + 2) // 2
-            flat = np.stack([cheb[:, a, b] for a, b in exps[:cnt]], axis=1)  # (p, basis term)
+            size = h_max * np.einsum("j,cjab->cab", w, np.abs(f)).reshape(n_cells, -1)
+            beyond = (size @ by_degree)[:, ::-1].cumsum(axis=1)[:, ::-1]  # total degree >= d
+            tails[:, e, : DEGREE + 1] = beyond[:, 1 : DEGREE + 2]
+            tails[:, e, DEGREE + 1] = beyond[:, 0] - beyond[:, DEGREE + 1]  # the whole term
             # imaginary parts below round-off of the real ones (a source symmetric about
             # phi = 0, e.g. config I's hexagons) are not stored: Re(h G) = Re(h) G
-            imag_size = h_max * np.einsum("j,jab->ab", self.quad.w_s, np.abs(f.imag)).sum()
-            real = m == 0 or imag_size <= 1e-3 * TOLERANCE_RAD
-            parts = (flat.real,) if real else (flat.real, flat.imag)
-            block = np.stack(parts, axis=1).ravel()  # [p][re, im][basis]
-            blocks.append((block, d_cap, len(parts)))
-        return blocks, tail
+            imag = h_max * np.einsum("j,cjab->c", w, np.abs(f.imag))
+            scale = -self.m_over_hbar_s_m2 * laplace_weight(m, n)
+            powers = tau[None, :] ** np.arange(m + 2 * n + 1)[:, None]  # (p, j)
+            cheb = scale * np.einsum("pj,cjab->cpab", powers * w, f)
+            for c in range(n_cells):
+                below = np.flatnonzero(tails[c, e, : DEGREE + 1] <= TOLERANCE_RAD)
+                d_cap = int(below[0]) if below.size else DEGREE
+                cnt = (d_cap + 1) * (d_cap + 2) // 2
+                flat = cheb[c][:, ia[:cnt], ib[:cnt]]  # (p, basis term)
+                real = m == 0 or imag[c] <= 1e-3 * TOLERANCE_RAD
+                parts = (flat.real,) if real else (flat.real, flat.imag)
+                block = np.stack(parts, axis=1).ravel()  # [p][re, im][basis]
+                blocks[c].append((block, d_cap, len(parts)))
+        return [(b, tails[c]) for c, b in enumerate(blocks)]

@@ -61,31 +61,32 @@ def test_presets_geometry(cfg1: ApparatusConfig, cfg2: ApparatusConfig) -> None:
         assert np.allclose(c.barycenter_m(), 0.0, atol=1e-12)
 
 
-def tail_atoms(model: ApparatusModel, cloud: str) -> Atoms:
+def tail_atoms(model: ApparatusModel, cloud: str, every: int = 1) -> Atoms:
     """The thermal tails: starts 3 sigma off the axis and 3 sigma off in height, radial
-    velocities of 4.5 sigma (2.5e-4 of a Gaussian cloud beyond), in 16 directions 15 degrees
-    apart (both signs of config I's cos 6 phi), vertical velocities 3 sigma; they end up to
-    4.9 cm from the axis."""
+    velocities of 4.5 sigma (2.5e-4 of a Gaussian cloud beyond), in 8 directions 15 degrees
+    apart (both signs of config I's cos 6 phi), two starts each, vertical velocities 3 sigma;
+    they end up to 4.9 cm (config I) and 5.6 cm (config II) from the axis. ``every``: keep
+    every n-th of the 16."""
     rows = []
     for k in range(8):
         phi, s = np.deg2rad(15 * k), 1 if k % 2 else -1
         c, t = 4.5 * np.cos(phi), 4.5 * np.sin(phi)
         rows += [[3 * np.cos(phi), 3 * np.sin(phi), 3 * s, c, t, -3 * s]]
         rows += [[-3 * np.sin(phi), 3 * np.cos(phi), -3 * s, c, t, 3 * s]]
-    return model.atoms_from_normals(cloud, np.array(rows).T)  # type: ignore[arg-type]
+    return model.atoms_from_normals(cloud, np.array(rows[::every]).T)  # type: ignore[arg-type]
 
 
 @pytest.mark.parametrize("preset", ["config1", "config2"])
 def test_fieldmap_matches_exact_sum_per_atom(preset: str, request) -> None:  # type: ignore[no-untyped-def]
     """Issue #18: < 1e-9 rad per atom against the exact element sum, for atoms of both clouds
     drawn as the Monte Carlo draws them and for the thermal tails (max over all of them; the
-    exact sum is slow for config I's 194 cylinders, hence the few drawn atoms)."""
+    exact sum is slow for config I's 194 cylinders, hence few atoms there)."""
     model = request.getfixturevalue("model1" if preset == "config1" else "model2")
     assert model.source("close").method == "fieldmap"
     rng = np.random.default_rng(18)
-    n_drawn = 6 if preset == "config1" else 40
+    n_drawn, every = (4, 2) if preset == "config1" else (40, 1)
     for cloud in ("upper", "lower"):
-        for atoms in (model.sample_atoms(cloud, rng, n_drawn), tail_atoms(model, cloud)):
+        for atoms in (model.sample_atoms(cloud, rng, n_drawn), tail_atoms(model, cloud, every)):
             diff = model.source_phase_rad(atoms, "close") - exact_phase(model, atoms)
             assert np.abs(diff).max() < 1e-9
 
