@@ -37,7 +37,7 @@ def _potential(z, r2, z_min, seg_m, coef, n_terms, a_n):  # type: ignore[no-unty
 
 
 @njit(cache=True, nogil=True, fastmath=FAST)
-def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_terms, a_n, out):  # type: ignore[no-untyped-def]  # noqa: E501
+def _phase_sums(x0, y0, z0, vx, vy, vz, t, w, T, g, vr, z_min, seg_m, coef, n_terms, a_n, out):  # type: ignore[no-untyped-def]
     for i in range(z0.shape[0]):
         acc = 0.0
         for j in range(t.shape[0]):

@@ -4,8 +4,9 @@ vs the exact element-by-element sum.
 Run: .venv/bin/python benchmarks/bench_model.py [--atoms N] [--exact-atoms N] [--rounds R]
 For config I (192 disks + platform) and config II it prints, on one core (numba, no threads):
 atoms/s of the default kernel (analysis.model.kernels) and of main's kernel before issue #18
-target 5 (benchmarks/_gravity_baseline.py: quadrature loop over main's map), timed interleaved
-in one process (median of R rounds) and their ratio; and the largest error of both against the
+target 5 (benchmarks/_gravity_baseline.py: quadrature loop over main's map), per CPU second of
+this process (so other processes sharing the core do not count), timed interleaved in one
+process (median of R rounds) and their ratio; and the largest error of both against the
 exact element sum over atoms of both clouds drawn as the Monte Carlo draws them plus the
 thermal tails of tests/model/test_apparatus.py. Targets (issue #18): >= 1.5 M atoms/s per
 core and < 1e-9 rad per atom.
@@ -23,14 +24,14 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parents[1] / "tests" / "model"))
 
-from _gravity_baseline import BaselineKernel  # noqa: E402
-from test_apparatus import tail_atoms  # noqa: E402
+from _gravity_baseline import BaselineKernel
+from test_apparatus import tail_atoms
 
-from analysis.model.apparatus import ApparatusModel  # noqa: E402
-from analysis.model.fieldmap import FieldMap  # noqa: E402
-from analysis.model.interferometer import potential_phase_rad  # noqa: E402
-from analysis.model.trajectories import Atoms  # noqa: E402
-from gctl.config import load_apparatus  # noqa: E402
+from analysis.model.apparatus import ApparatusModel
+from analysis.model.fieldmap import FieldMap
+from analysis.model.interferometer import potential_phase_rad
+from analysis.model.trajectories import Atoms
+from gctl.config import load_apparatus
 
 
 def _concat(parts: list[Atoms]) -> Atoms:
@@ -53,14 +54,14 @@ def bench_preset(preset: str, n_atoms: int, n_exact: int, rounds: int) -> str:
     src.compiled.potential_phase_rad(atoms, *args)  # cells built (and code loaded) here
     first_s = time.perf_counter() - t0
     base.potential_phase_rad(atoms, *args)
-    new_t, old_t = [], []
+    new_t, old_t = [], []  # CPU seconds of this process (one thread): the core's own time
     for _ in range(rounds):
-        t0 = time.perf_counter()
+        t0 = time.process_time()
         src.compiled.potential_phase_rad(atoms, *args)
-        t1 = time.perf_counter()
+        t1 = time.process_time()
         base.potential_phase_rad(atoms, *args)
         new_t.append(t1 - t0)
-        old_t.append(time.perf_counter() - t1)
+        old_t.append(time.process_time() - t1)
     ratio = float(np.median(np.array(old_t) / np.array(new_t)))
     probe = _concat(
         [model.sample_atoms(c, rng, n_exact) for c in ("upper", "lower")]
@@ -87,7 +88,7 @@ def main() -> None:
     print(
         f"{'preset':8s} {'elements':>8s} {'atoms/s':>12s} {'main atoms/s':>12s} {'ratio':>7s} "
         f"{'max err':>10s} {'main err':>10s} {'probes':>6s} {'exact/s':>8s} "
-        f"{'source':>9s} {'cells':>8s}"
+        f"{'source':>9s} {'1st call':>8s}"
     )
     for preset in ("config1", "config2"):
         print(bench_preset(preset, args.atoms, args.exact_atoms, args.rounds), flush=True)

@@ -183,8 +183,7 @@ def _expansion_section(results: Results, settings: MonteCarloSettings) -> str:
         f"\nDefault map vs the exact element sum on {check['n_atoms']:.0f} thermal atoms of "
         f"configuration I (sigma_vr = {check['sigma_vr_m_s'] * 1e3:g} mm/s, up to "
         f"{check['max_radius_at_2T_m'] * 1e3:.0f} mm off axis at 2T): largest per-atom difference "
-        f"{check['max_abs_diff_rad']:.2e} rad (the neglected r^6 cos 6phi term of the hexagonal "
-        f"stacks, which averages out over azimuth), mean {check['mean_diff_rad']:.1e} rad.\n"
+        f"{check['max_abs_diff_rad']:.2e} rad, mean {check['mean_diff_rad']:.1e} rad.\n"
     )
 
 
@@ -259,8 +258,9 @@ cylinders) assume atoms within a few mm of the axis; thermal atoms fly 1-3 cm ou
 measured by the lead: the 3-term multipole differs from the exact sum by 1.9e-4 rad in Phi for
 configuration I (the paper claims < {paper.MULTIPOLE_ACCURACY_RAD * 1e6:g} urad); the r^2
 expansion is exact enough within 5 mm of the axis, but at 1-3 cm the missing r^4 term is ~urad
-per atom and does not average out; our default map keeps terms to r^6 and agrees with the exact
-sum to < 10 nrad at the probe atoms. The sigma_vr row under each expansion (same draws):
+per atom and does not average out; our default map keeps terms to r^12 and the source's
+azimuthal harmonics (config I's cos 6 phi) and agrees with the exact sum to < 1e-9 rad per atom,
+thermal tails included (docs/physics.md). The sigma_vr row under each expansion (same draws):
 
 {_expansion_section(results, settings)}
 ## Table 7: max-minus-min of Phi_B (1e-6 G), Table 1's z0

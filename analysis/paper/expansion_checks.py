@@ -5,10 +5,12 @@ for the hollow cylinders, "considering that the atoms are within a few millimete
 symmetry axis". Thermal atoms (sigma_vr = 20 mm/s) fly 1-3 cm off the axis during 2T, where
 the r^4 term is not negligible. These checks rerun the sigma_vr row of the Monte Carlo with
 
-- ``fieldmap_order = 1``: our on-axis map cut to U0 - r^2/4 U0'' (the paper's radial order),
+- ``fieldmap_order = 1``, no azimuthal harmonics: our on-axis map cut to U0 - r^2/4 U0'' (the
+  paper's radial order),
 - ``gravity_method = "fast"``: the paper's fast forms (analysis.model.gravity.FastField),
 
-beside our default (terms to r^6), with the same common random numbers, and compare the default
+beside our default (terms to r^12 and the source's azimuthal harmonics), with the same common
+random numbers, and compare the default
 map with the exact element sum on thermal atoms.
 """
 
@@ -27,8 +29,12 @@ from gctl.config.montecarlo import MonteCarloSettings
 from gctl.config.schema import ApparatusConfig
 
 VARIANTS: dict[str, dict[str, Any]] = {
-    "default map (to r^6)": {},
-    "map cut to r^2 (paper's radial order)": {"fieldmap_order": 1, "fieldmap_tolerance_rad": 1e-3},
+    "default map (to r^12, harmonics)": {},
+    "map cut to r^2 (paper's radial order)": {
+        "fieldmap_order": 1,
+        "fieldmap_harmonic_m_max": 0,
+        "fieldmap_tolerance_rad": 1e-3,
+    },
     "paper's fast forms (multipole + r^2)": {"gravity_method": "fast"},
 }
 

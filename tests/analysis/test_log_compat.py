@@ -33,7 +33,8 @@ G_RECORDED = {
     "run-start-v2.mcap": 6.682515835588947e-11,
     "run-start-v3.mcap": 6.682508076335962e-11,
 }
-G_NOW = 6.682508101373e-11  # v1 and v2 by the model of 2026-12-18
+G_NOW = 6.682508076464791e-11  # v1 and v2 by the model of 2026-12-18, after #18 target 5
+# (the gravity map with its azimuthal harmonics and terms to r^12: -3.7e-9 relative)
 
 
 @pytest.mark.parametrize("name", sorted(G_RECORDED))
