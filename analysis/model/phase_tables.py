@@ -27,6 +27,7 @@ A cell is built on first use (a few ms); kernels.py evaluates the sums per atom.
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +38,7 @@ from analysis.model.fieldmap import FieldMap, chebyshev_coefficients, laplace_we
 from analysis.model.trajectories import Quadrature, Timing
 
 Array = NDArray[np.float64]
+_BUILD_LOCK = threading.Lock()  # module-wide, so that tables stay picklable
 Block = tuple[Array, int, int]  # a term's coefficients in a cell, its d_cap, its parts
 DZ_M = 0.01  # cell size in z0
 DV_M_S = 0.01  # cell size in vz
@@ -105,10 +107,13 @@ class PhaseTables:
         present[key] = True
         lut = np.full(present.size, -1, np.int64)
         wanted = [(lo_z + int(k) // n_v, lo_v + int(k) % n_v) for k in np.flatnonzero(present)]
-        new = [c for c in wanted if c not in self.cells]
-        if new:
-            self._append(self._build(new))  # raises before any cell is added
-            self.cells |= {c: len(self.cells) + k for k, c in enumerate(new)}
+        with _BUILD_LOCK:  # threads may share a model (nogil kernels): one builder at a time
+            new = [c for c in wanted if c not in self.cells]
+            if new:
+                built = self._build(new)  # raises before any cell is added
+                first = self.layout.shape[0]
+                self._append(built)
+                self.cells |= {c: first + k for k, c in enumerate(new)}
         lut[np.flatnonzero(present)] = [self.cells[c] for c in wanted]
         return lut[key]
 
