@@ -28,7 +28,8 @@ from analysis.model.interferometer import (
     potential_phase_rad,
 )
 from analysis.model.kernels import CompiledFieldMap
-from analysis.model.magnetic import CoilSystem, SolenoidCoil, zeeman_phase_rad
+from analysis.model.magnetic import CoilSystem, SolenoidCoil, zeeman_phase_rad, zeeman_tables
+from analysis.model.magnetic_kernels import NodeTables
 from analysis.model.trajectories import Atoms, Quadrature, Timing, apogee_height, mean_height_at
 from gctl.config.schema import (
     ApparatusConfig,
@@ -141,6 +142,7 @@ class ApparatusModel:
         self.v_rec_m_s = self.timing.v_rec_m_s
         self.quadrature = Quadrature.mach_zehnder(i.T_s, i.quadrature_nodes)
         self.family = family if family is not None else KFamily()
+        self._zeeman_tables: dict[CoilSystem, NodeTables] = {}  # per coil system, built on use
         if self.family.models.setdefault(i.k_sign, self) is not self:
             raise ValueError(f"the family already has a model for k_sign = {i.k_sign}")
 
@@ -300,15 +302,27 @@ class ApparatusModel:
         )
 
     def magnetic_phase_rad(self, atoms: Atoms, coils: Coils | None = None) -> Array:
-        """Second-order Zeeman phase of bias and short coil, per atom."""
+        """Second-order Zeeman phase of bias and short coil, per atom: through this model's
+        node tables of those coils (numerics.magnetic_method "table", built on first use) or
+        the exact field at every node ("exact")."""
         coils = coils or self.cfg.coils
+        system = coil_system(coils)
+        nodes = self.cfg.interferometer.quadrature_nodes
+        tables = None
+        if self.cfg.numerics.magnetic_method == "table":
+            tables = self._zeeman_tables.get(system)
+            if tables is None:
+                tables = self._zeeman_tables.setdefault(
+                    system, zeeman_tables(self.timing, system, nodes)
+                )
         return zeeman_phase_rad(
             atoms,
             self.timing,
-            coil_system(coils),
+            system,
             self.cfg.constants.zeeman_alpha_hz_g2,
             coils.source_frame_origin_z_m,
-            self.cfg.interferometer.quadrature_nodes,
+            nodes,
+            tables,
         )
 
     # ----------------------------------------------------------------- single particle

@@ -34,7 +34,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+from numpy.typing import NDArray
 
+from analysis.model.magnetic_kernels import NodeTables, b2_sums_tabled
 from analysis.model.solenoid import coefficient_t, field_at
 from analysis.model.trajectories import Array, Atoms, Quadrature, Timing, arm_positions
 
@@ -120,39 +122,65 @@ def zeeman_phase_rad(
     zeeman_alpha_hz_g2: float,
     source_frame_origin_z_m: float,
     n_nodes: int,
+    tables: NodeTables | None = None,
 ) -> Array:
     """Per-atom second-order Zeeman phase phi_B (rad), shape (N,); see the module docstring.
 
     Atoms in the source-mass frame, whose origin is at ``source_frame_origin_z_m`` in the coil
     frame; ``zeeman_alpha_hz_g2`` is alpha in Hz/G^2. Gauss-Legendre with ``n_nodes`` nodes on each
     of [0, T], [T, t_on], [t_on, t_off], [t_off, 2T] (the field jumps at the window edges and the
-    arms kink at T); one compiled pass per atom (``_b2_sums``), no (atoms x nodes) temporaries.
+    arms kink at T); one compiled pass per atom, no (atoms x nodes) temporaries. |B|^2 from the
+    exact field at every node (``_b2_sums``), or, given ``tables`` (``zeeman_tables`` of the
+    same coils, timing and nodes), from the precomputed two-arm |B|^2 of magnetic_kernels
+    (within ~1e-14 rad of the exact field: docs/magnetic.md).
     """
     T = timing.T_s
-    t_on, t_off = pulse_window_s(T, coils)
-    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
-    short_on = (quad.t_s > t_on) & (quad.t_s < t_off)
+    quad, short_on = zeeman_quadrature(timing, coils, n_nodes)
     signed_w_s = np.where(quad.t_s < T, 1.0, -1.0) * quad.w_s
     out = np.empty(len(atoms))
-    _b2_sums(
+    start = (
         atoms.x_m,
         atoms.y_m,
         atoms.z_m + source_frame_origin_z_m,
         atoms.vx_m_s,
         atoms.vy_m_s,
         atoms.vz_m_s,
-        quad.t_s,
-        signed_w_s,
-        short_on,
-        T,
-        timing.g_m_s2,
-        timing.v_rec_m_s,
-        coils.bias.params(),
-        coils.short.params(),
-        out,
     )
+    common = (quad.t_s, signed_w_s, short_on, T, timing.g_m_s2, timing.v_rec_m_s)
+    if tables is None:
+        _b2_sums(*start, *common, coils.bias.params(), coils.short.params(), out)
+    else:
+        if not np.array_equal(tables.t_s, quad.t_s) or not np.array_equal(
+            tables.short_on, short_on
+        ):
+            raise ValueError("the Zeeman tables belong to other coils, timing or nodes")
+        t = quad.t_s[None, :]
+        z = start[2][:, None] + start[5][:, None] * t - 0.5 * timing.g_m_s2 * t * t
+        cells = tables.prepare(z.min(axis=0), z.max(axis=0))
+        b2_sums_tabled(
+            *start, *common, tables.bias, tables.short, *cells, tables.h_z_m, tables.h_s_m2, out
+        )
     alpha_hz_t2 = zeeman_alpha_hz_g2 / GAUSS_T**2
     return -2.0 * math.pi * alpha_hz_t2 * out
+
+
+def zeeman_quadrature(
+    timing: Timing, coils: CoilSystem, n_nodes: int
+) -> tuple[Quadrature, NDArray[np.bool_]]:
+    """The nodes of zeeman_phase_rad and where the short coil is on at them."""
+    T = timing.T_s
+    t_on, t_off = pulse_window_s(T, coils)
+    quad = Quadrature.on_intervals([0.0, T, t_on, t_off, 2.0 * T], n_nodes)
+    return quad, (quad.t_s > t_on) & (quad.t_s < t_off)
+
+
+def zeeman_tables(timing: Timing, coils: CoilSystem, n_nodes: int) -> NodeTables:
+    """Empty node tables for zeeman_phase_rad with these coils, timing and nodes (cells are
+    built as atoms reach them); keep one and pass it to every such call."""
+    quad, short_on = zeeman_quadrature(timing, coils, n_nodes)
+    return NodeTables(
+        coils.bias.params(), coils.short.params(), quad.t_s, short_on, timing.T_s, timing.v_rec_m_s
+    )
 
 
 def gradiometer_magnetic_phase_rad(

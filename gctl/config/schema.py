@@ -229,6 +229,11 @@ class Numerics(Strict):
     exact_azimuth_nodes: int = Field(
         24, ge=8, le=4096, description="azimuth nodes of the exact kernel (converged by 16)"
     )
+    magnetic_method: Literal["table", "exact"] = Field(
+        "table",
+        description="|B|^2 of the Zeeman phase: table (precomputed per node, checked against the "
+        "exact field, ~1e-14 rad) or exact (Derby-Olbert at every node)",
+    )
 
 
 class Tolerances(Strict):
