@@ -223,7 +223,7 @@ def _g_table(s, z, coef, valid, rows, j, m0, h_z, h_s):  # pragma: no cover - co
     point): Horner in the cell's local (u, v), the P1 rows side by side."""
     fi = s / h_s
     fm = z / h_z
-    m = int(math.floor(fm))
+    m = math.floor(fm)
     k = m - m0
     i = int(fi)
     if i >= S_CELLS or k < 0 or k >= rows.shape[1]:
