@@ -38,7 +38,7 @@ def register(msub: argparse._SubParsersAction) -> None:
     tab = msub.add_parser(
         "tables",
         help="regenerate Tables 1, 4, 5 (config1) or 6 (config2), and 7 (CSV, Markdown, PNG) "
-        "by Monte Carlo",
+        "by Monte Carlo; --preset config1,config2 runs both presets in one batch",
     )
     add_config_options(tab)
     add_json_option(tab)
@@ -151,8 +151,47 @@ def run_tables(
     return PaperTables(cfg, optimization, plan.assemble(results[len(jobs) :]))
 
 
+def _table_configs(args: argparse.Namespace) -> list[Any]:
+    """The configs of --preset (several, comma-separated, with the same --set each) or
+    --config."""
+    names = (args.preset or "").split(",")
+    if len(names) == 1:
+        return [apparatus_from_args(args)]
+    if args.config is not None:
+        raise UserError("--config takes one apparatus: drop it or give one --preset")
+    if len(set(names)) != len(names) or "" in names:
+        raise UserError(f"--preset: a comma-separated list of distinct presets (got {args.preset})")
+    return [apparatus_from_args(argparse.Namespace(**{**vars(args), "preset": n})) for n in names]
+
+
+def run_tables_batch(
+    cfgs: list[Any], settings: Any, z0: str, executor: Any, models: Any
+) -> list[Any]:
+    """``run_tables`` for several configs: at the config's z0, every config's optimizers and
+    Monte Carlo as one batch of jobs (the workers stay busy from one preset to the next); at the
+    stationary z0 one config after the other."""
+    if z0 == "stationary" or len(cfgs) == 1:
+        return [run_tables(c, settings, z0, c.name, executor, models) for c in cfgs]
+    from analysis.paper.study import Optimization, PaperTables, SensitivitiesPlan, optimization_jobs
+
+    parts = []
+    for cfg in cfgs:
+        plan = SensitivitiesPlan.create(models.model(cfg), settings, models)
+        parts.append((cfg, optimization_jobs(cfg), plan))
+    jobs = [job for _, opt, plan in parts for job in (*opt, *plan.jobs())]
+    with progress_bar(f"{' + '.join(c.name for c in cfgs)}: optimizers + Monte Carlo") as bar:
+        results = executor.map(jobs, bar)
+    out, start = [], 0
+    for cfg, opt, plan in parts:
+        n_opt, n_all = len(opt), len(opt) + len(plan.jobs())
+        mine = results[start : start + n_all]
+        start += n_all
+        out.append(PaperTables(cfg, Optimization(*mine[:n_opt]), plan.assemble(mine[n_opt:])))
+    return out
+
+
 def cmd_tables(args: argparse.Namespace) -> int:
-    cfg = apparatus_from_args(args)
+    cfgs = _table_configs(args)
     settings = _settings(args)
     if args.out is not None:
         writable_dir(args.out, "--out")  # before the Monte Carlo, not after it
@@ -160,16 +199,31 @@ def cmd_tables(args: argparse.Namespace) -> int:
     with executor_from_args(args, PRELOAD) as executor:
         from analysis.model.cache import ModelCache
 
-        result = run_tables(cfg, settings, args.z0, cfg.name, executor, ModelCache())
+        results = run_tables_batch(cfgs, settings, args.z0, executor, ModelCache())
     from analysis.paper.study import write_tables
 
-    paths = write_tables(result, args.out) if args.out is not None else []
+    many = len(results) > 1
+    files = []
+    for result in results:
+        out_dir = args.out / result.cfg.name if many and args.out is not None else args.out
+        files.append(write_tables(result, out_dir) if out_dir is not None else [])
     if args.json:
-        print_json({**result.as_dict(), "files": [str(p) for p in paths]})
+        docs = [
+            {**r.as_dict(), "files": [str(p) for p in paths]}
+            for r, paths in zip(results, files, strict=True)
+        ]
+        print_json({"presets": docs} if many else docs[0])
         return 0
+    for result, paths in zip(results, files, strict=True):
+        _print_tables(result, paths)
+    return 0
+
+
+def _print_tables(result: Any, paths: list[Path]) -> None:
+    cfg = result.cfg
     s = result.sensitivities.summary()
     print(
-        f"{cfg.name}: z0 = {result.cfg.interferometer.z0_m * 1e3:.2f} mm, "
+        f"{cfg.name}: z0 = {cfg.interferometer.z0_m * 1e3:.2f} mm, "
         f"|Phi| = {s['phi_rad']:.6f} rad, {s['n_atoms_per_cloud']} atoms/cloud"
     )
     print(
@@ -185,7 +239,6 @@ def cmd_tables(args: argparse.Namespace) -> int:
             print(f"{name}:\n{markdown_table(rows)}")
     for p in paths:
         print(p)
-    return 0
 
 
 def cmd_paper_report(args: argparse.Namespace) -> int:

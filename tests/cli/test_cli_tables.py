@@ -48,6 +48,28 @@ def test_tables_writes_every_file(tmp_path: Path) -> None:
     assert "table6.md" in {Path(p).name for p in data["files"]}
 
 
+def test_tables_of_both_presets_in_one_run(tmp_path: Path) -> None:
+    # One batch for both presets: each into its own directory, the same figures as alone
+    both = run(
+        "model", "tables", "--preset", "config2,config1", "--atoms", "20", "--seeds", "2",
+        "--out", str(tmp_path), "--json",
+    )  # fmt: skip
+    assert both.returncode == 0, both.stderr
+    docs = json.loads(both.stdout)["presets"]
+    assert [d["preset"] for d in docs] == ["config2", "config1"]
+    assert (tmp_path / "config1" / "table5.csv").is_file()
+    assert (tmp_path / "config2" / "table6.csv").is_file()
+    alone = run("model", "tables", "--preset", "config2", "--atoms", "20", "--seeds", "2", "--json")
+    assert alone.returncode == 0, alone.stderr
+    assert json.loads(alone.stdout)["tables"] == docs[0]["tables"]
+
+
+def test_tables_rejects_a_config_file_with_several_presets(tmp_path: Path) -> None:
+    out = run("model", "tables", "--preset", "config1,config2", "--config", str(tmp_path / "x"))
+    assert out.returncode == 2
+    assert "--config takes one apparatus" in out.stderr and "Traceback" not in out.stderr
+
+
 def test_tables_rejects_odd_atoms_for_matched_sampling() -> None:
     out = run("model", "tables", "--preset", "config2", "--atoms", "101")
     assert out.returncode == 2
