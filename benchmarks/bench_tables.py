@@ -12,11 +12,12 @@ for the resolutions). Three parts, each with its baseline measured in the same p
    (largest relative difference of every column, and any value whose 4 printed significant
    digits change). Also the naive loop of issue #3 (one atom at a time through the same model,
    timed on --naive-atoms atoms, extrapolated to the atom-runs the studies made).
-2. `gctl model tables` end to end as a user runs it, both presets one after the other (their
-   sum is the figure; issue #18 target: < 5 s on 2 cores), caches warm (one run of each first),
-   --runs times, alternating with the same commands on the exact path: wall time, CPU time of
-   the command and all its workers (they are reaped by this process, a subreaper), the load
-   average. The machine is shared: CPU time is the figure that does not depend on the load.
+2. `gctl model tables` end to end as a user runs it, caches warm (one run of each first), --runs
+   times, alternated: both presets in one command (--preset config1,config2), one command per
+   preset (their sum), and one per preset on the exact path (the baseline); wall time, CPU time
+   of the commands and all their workers (reaped by this process, a subreaper), the load
+   average. Issue #18 target: < 5 s on 2 cores. The machine may be shared: the CPU time is the
+   figure that does not depend on the load.
 """
 
 from __future__ import annotations
@@ -128,34 +129,39 @@ def timed_command(args: list[str]) -> tuple[float, float]:
 
 
 def end_to_end(runs: int) -> None:
-    """`gctl model tables` for both presets, tables vs exact path, alternated."""
+    """`gctl model tables` for both presets: one command for both and one per preset with the
+    tables, one per preset on the exact path (as before issue #18), alternated."""
     if sys.platform == "linux":
         ctypes.CDLL(None).prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0)
-    paths = {"table": [], "exact": ["--set=numerics.magnetic_method=exact"]}
-    for preset in PRESETS:  # warm the on-disk caches (field maps, compiled kernels)
-        for extra in paths.values():
-            timed_command([str(GCTL), "model", "tables", "--preset", preset, *extra])
-    results: dict[str, list[tuple[float, float, float]]] = {k: [] for k in paths}
+    tables = [str(GCTL), "model", "tables", "--preset"]
+    exact = "--set=numerics.magnetic_method=exact"
+    variants = {
+        "tables, one command": [[*tables, ",".join(PRESETS)]],
+        "tables, a command per preset": [[*tables, p] for p in PRESETS],
+        "exact path, a command per preset": [[*tables, p, exact] for p in PRESETS],
+    }
+    for commands in variants.values():  # warm the on-disk caches (field maps, compiled code)
+        for command in commands:
+            timed_command(command)
+    results: dict[str, list[tuple[float, float, float]]] = {k: [] for k in variants}
     for _ in range(runs):
-        for name, extra in paths.items():
-            wall = cpu = 0.0
-            for preset in PRESETS:
-                w, c = timed_command([str(GCTL), "model", "tables", "--preset", preset, *extra])
-                wall, cpu = wall + w, cpu + c
+        for name, commands in variants.items():
+            times = [timed_command(c) for c in commands]
+            wall, cpu = (sum(t[i] for t in times) for i in (0, 1))
             results[name].append((wall, cpu, os.getloadavg()[0]))
     print(f"\n`gctl model tables`, {' + '.join(PRESETS)} end to end, caches warm ({runs} runs):")
+    medians = {}
     for name, rs in results.items():
         each = ", ".join(f"{w:.1f} s / {c:.1f} s CPU (load {ld:.1f})" for w, c, ld in rs)
-        print(f"  {name:5s}: {each}")
-    t_wall = np.median([r[0] for r in results["table"]])
-    t_cpu = np.median([r[1] for r in results["table"]])
-    e_wall = np.median([r[0] for r in results["exact"]])
-    e_cpu = np.median([r[1] for r in results["exact"]])
-    print(
-        f"  median: {t_wall:.1f} s wall, {t_cpu:.1f} s CPU (target < 5 s on 2 cores); exact path "
-        f"{e_wall:.1f} s wall, {e_cpu:.1f} s CPU; ratio {e_wall / t_wall:.2f}x wall, "
-        f"{e_cpu / t_cpu:.2f}x CPU"
-    )
+        medians[name] = (np.median([r[0] for r in rs]), np.median([r[1] for r in rs]))
+        print(f"  {name}: {each}; median {medians[name][0]:.1f} s, {medians[name][1]:.1f} s CPU")
+    base_wall, base_cpu = medians["exact path, a command per preset"]
+    for name in list(variants)[:2]:
+        wall, cpu = medians[name]
+        print(
+            f"  {name} vs the exact path: {base_wall / wall:.2f}x wall, {base_cpu / cpu:.2f}x CPU"
+            " (target < 5 s wall on 2 cores)"
+        )
 
 
 def main() -> None:

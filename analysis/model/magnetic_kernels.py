@@ -83,7 +83,8 @@ def _monomial_matrix(p: int) -> Array:
 @cache
 def _check_matrix(p: int) -> Array:
     """Powers 0..p of the p + 2 Chebyshev-Lobatto points -cos(pi j / (p + 1)) (the checks)."""
-    return np.polynomial.polynomial.polyvander(-np.cos(np.pi * np.arange(p + 2) / (p + 1)), p)
+    points = -np.cos(np.pi * np.arange(p + 2) / (p + 1))
+    return np.asarray(np.polynomial.polynomial.polyvander(points, p), dtype=np.float64)
 
 
 def b2_exact(coils: tuple[CoilParams, ...], s: Array, z: Array) -> Array:

@@ -141,15 +141,16 @@ class StudyTask:
     repetition: np.random.SeedSequence  # the repetition's common random numbers
     settings: MonteCarloSettings
     magnetic: bool
+    gravity: bool = True  # False: Phi_B only (no source-mass or compensation phases)
 
 
 @dataclass(frozen=True)
 class TaskResult:
     """Upper-minus-lower run means and standard errors over the five values of one task."""
 
-    phi_r_mean_rad: Array  # (k, 5), k compensation offsets
-    phi_r_se_rad: Array  # (k, 5)
-    compensation_rad: Array  # (5,) Phi*_0 at the reference detuning
+    phi_r_mean_rad: Array | None  # (k, 5), k compensation offsets (None: Phi_B only)
+    phi_r_se_rad: Array | None  # (k, 5)
+    compensation_rad: Array | None  # (5,) Phi*_0 at the reference detuning
     phi_b_mean_rad: Array | None  # (1, 5)
     phi_b_se_rad: Array | None  # (1, 5)
     delta_nu0_hz: float  # the reference detuning, computed where the task ran
@@ -165,12 +166,14 @@ def _cloud_key(cloud: Cloud, clouds: Clouds) -> tuple[object, ...]:
 
 def _task_phases(
     task: StudyTask, model: ApparatusModel, clouds: Clouds, nu0_hz: float
-) -> list[CloudPhases]:
-    """Upper and lower cloud phases of ``clouds`` with the task's normals, kept in the task's
-    ``models.results`` (a pure function of the key, so the cache never changes a result)."""
+) -> list[CloudPhases | Array]:
+    """Upper and lower cloud phases of ``clouds`` with the task's normals (CloudPhases, or the
+    per-atom Zeeman phases alone for a Phi_B-only task), kept in the task's ``models.results``
+    (a pure function of the key, so the cache never changes a result)."""
     s = task.settings
     rep = task.repetition
-    base = (task.config_json, rep.entropy, rep.spawn_key, s.n_atoms, s.sampling, task.magnetic)
+    what = (task.magnetic, task.gravity)
+    base = (task.config_json, rep.entropy, rep.spawn_key, s.n_atoms, s.sampling, what)
     memo = task.models.results
     out = []
     xi: dict[str, Array] = {}
@@ -181,17 +184,26 @@ def _task_phases(
             if not xi:
                 rng = np.random.default_rng(rep)
                 xi = {c: standard_normals(rng, s.n_atoms, s.sampling) for c in ("upper", "lower")}
-            hit = memo.put(
-                key, cloud_phases(model, cloud, xi[cloud], clouds, nu0_hz, task.magnetic)
-            )
-        assert isinstance(hit, CloudPhases)
+            if task.gravity:
+                value: object = cloud_phases(model, cloud, xi[cloud], clouds, nu0_hz, task.magnetic)
+            else:
+                value = model.magnetic_phase_rad(model.atoms_from_normals(cloud, xi[cloud], clouds))
+            hit = memo.put(key, value)
+        assert isinstance(hit, CloudPhases | np.ndarray)
         out.append(hit)
     return out
 
 
-def _magnetic(a: CloudPhases) -> Array:
+def _magnetic(a: CloudPhases | Array) -> Array:
+    if isinstance(a, np.ndarray):
+        return a[None]
     assert a.magnetic_rad is not None
     return a.magnetic_rad[None]
+
+
+def _phases(a: CloudPhases | Array) -> CloudPhases:
+    assert isinstance(a, CloudPhases)
+    return a
 
 
 def run_task(task: StudyTask) -> TaskResult:
@@ -207,13 +219,20 @@ def run_task(task: StudyTask) -> TaskResult:
         for st in task.parameter.steps_si
     ]
 
-    def stack(fn: Callable[[CloudPhases], Array]) -> tuple[Array, Array]:
+    def stack(fn: Callable[[CloudPhases | Array], Array]) -> tuple[Array, Array]:
         up = np.stack([fn(a) for a, _ in pairs], axis=-2)  # (k, 5, N)
         dw = np.stack([fn(b) for _, b in pairs], axis=-2)
         return _difference(up, dw)
 
-    phi_r, phi_r_se = stack(lambda a: residual_per_atom(a, offsets))
-    comp = np.array([a.compensation_rad.mean() - b.compensation_rad.mean() for a, b in pairs])
+    phi_r = phi_r_se = comp = None
+    if task.gravity:
+        phi_r, phi_r_se = stack(lambda a: residual_per_atom(_phases(a), offsets))
+        comp = np.array(
+            [
+                _phases(a).compensation_rad.mean() - _phases(b).compensation_rad.mean()
+                for a, b in pairs
+            ]
+        )
     phi_b = phi_b_se = None
     if task.magnetic:
         phi_b, phi_b_se = stack(_magnetic)
@@ -229,6 +248,7 @@ class StudyPlan:
     settings: MonteCarloSettings
     magnetic: bool
     tasks: tuple[StudyTask, ...]
+    gravity: bool = True
 
     @classmethod
     def create(
@@ -238,20 +258,26 @@ class StudyPlan:
         settings: MonteCarloSettings | None = None,
         magnetic: bool = False,
         models: ModelCache | None = None,
+        gravity: bool = True,
     ) -> StudyPlan:
         """Jobs for ``parameters`` over ``settings.n_seeds`` repetitions; ``magnetic`` adds
-        Phi_B (per-atom Zeeman phase; ~10x the cost of gravity). ``models`` (default: a cache
-        of the plan's own) keeps ``model`` for the jobs run inline. Nothing is computed here:
-        the workers build the model, so planning does not hold them up."""
+        Phi_B (per-atom Zeeman phase), ``gravity=False`` (with ``magnetic``) leaves Phi_r out.
+        ``models`` (default: a cache of the plan's own) keeps ``model`` for the jobs run
+        inline. Nothing is computed here: the workers build the model, so planning does not
+        hold them up."""
+        if not (gravity or magnetic):
+            raise ValueError("a study of neither Phi_r nor Phi_B")
         settings = settings or MonteCarloSettings()
         params = tuple(parameters)
         models = models if models is not None else ModelCache()
         key = models.add(model)
         reps = np.random.SeedSequence(settings.seed).spawn(settings.n_seeds)
         tasks = tuple(
-            StudyTask(key, models, p, rep, settings, magnetic) for p in params for rep in reps
+            StudyTask(key, models, p, rep, settings, magnetic, gravity)
+            for p in params
+            for rep in reps
         )
-        return cls(model, params, settings, magnetic, tasks)
+        return cls(model, params, settings, magnetic, tasks, gravity)
 
     def jobs(self) -> list[Job[TaskResult]]:
         return [partial(run_task, t) for t in self.tasks]
@@ -268,17 +294,21 @@ class StudyPlan:
             if self.magnetic:
                 b_mean = np.stack([r.phi_b_mean_rad for r in res])  # type: ignore[misc]  # set when magnetic
                 phi_b = figures(x, b_mean, res[0].phi_b_se_rad)  # type: ignore[arg-type]  # set when magnetic
-            comp = res[0].compensation_rad
+            phi_r = comp_range = None
+            if self.gravity:
+                comp = res[0].compensation_rad
+                assert comp is not None and res[0].phi_r_se_rad is not None
+                means = np.stack([r.phi_r_mean_rad for r in res])  # type: ignore[misc]  # set with gravity
+                phi_r = figures(x, means, res[0].phi_r_se_rad)
+                comp_range = float(comp.max() - comp.min())
             rows.append(
                 ParameterResult(
                     name=p.name,
                     unit=p.unit,
                     values_si=x,
                     error_si=s.errors.error_si(p.name),
-                    phi_r=figures(
-                        x, np.stack([r.phi_r_mean_rad for r in res]), res[0].phi_r_se_rad
-                    ),
-                    compensation_range_rad=float(comp.max() - comp.min()),
+                    phi_r=phi_r,
+                    compensation_range_rad=comp_range,
                     phi_b=phi_b,
                 )
             )

@@ -125,7 +125,8 @@ class SensitivitiesPlan:
         models = models if models is not None else ModelCache()
         grid = table_for(model)
         phi_r = StudyPlan.create(model, paper_parameters(grid), settings, models=models)
-        phi_b = StudyPlan.create(model, paper_parameters(3), settings, True, models)
+        # Table 7 needs Phi_B alone: its jobs leave the source-mass phases out
+        phi_b = StudyPlan.create(model, paper_parameters(3), settings, True, models, gravity=False)
         return cls(model.cfg, 5 if grid == 2 else 6, phi_r, phi_b)
 
     def jobs(self) -> list[Job[Any]]:
