@@ -31,6 +31,7 @@ from scipy.optimize import brentq
 
 from analysis.model.apparatus import cylinders_at
 from analysis.model.fieldmap import FieldMap
+from analysis.model.fieldmap_cache import cached_build
 from analysis.model.gravity import ExactField, Field
 from analysis.model.interferometer import potential_phase_rad
 from analysis.model.trajectories import Atoms, Quadrature, Timing
@@ -112,6 +113,11 @@ class Z0Point:
     trajectory_gradient_spread_rel: float  # (max - min) / |mean| of Gamma from z0 to top apogee
 
 
+def _order0_map(field: ExactField, z_min_m: float, z_max_m: float) -> FieldMap:
+    """FieldMap.build(field, z_min_m, z_max_m, order=0) through the on-disk map cache."""
+    return cached_build(field, z_min_m, z_max_m, 0, 16, 0.01, 0.01)[0]
+
+
 class AxisGradiometer:
     """Phi(z0) of single on-axis atoms for given T, d: close minus far.
 
@@ -146,7 +152,9 @@ class AxisGradiometer:
             self.exact.append((ExactField(cylinders_at(sm, far), G, n_az), -1.0))
         top = z0_range_m[1] + d_m + self.v0_m_s**2 / (2.0 * g) + abs(v_rec) * T_s
         lo, hi = min(z0_range_m[0], top) - _MAP_MARGIN_M, top + _MAP_MARGIN_M
-        self.maps = [(FieldMap.build(f, lo, hi, order=0), sign) for f, sign in self.exact]
+        # order 0, FieldMap.build's defaults otherwise; read from the on-disk map cache when it
+        # holds the map (bit-identical to a build)
+        self.maps = [(_order0_map(f, lo, hi), sign) for f, sign in self.exact]
 
     @property
     def close(self) -> ExactField:
