@@ -46,7 +46,7 @@ from analysis.model.solenoid import _field_kernel, field_at
 Array = NDArray[np.float64]
 CoilParams = tuple[float, float, float, float]  # (a, b, B0, z_c), as solenoid.field_at takes them
 
-DEGREE = 8  # p: polynomial degree in s and in z
+DEGREE = 7  # p: polynomial degree in s and in z (8 fits the exact field's scatter: worse)
 P1 = DEGREE + 1  # a compile-time constant of the kernels (unrolled loops)
 CELLS_PER_RADIUS = 6  # h_z = a_min / 6
 S_CELLS = 2  # cells across s in [0, (RHO_CAP_REL a_min)^2]
