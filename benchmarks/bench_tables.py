@@ -48,17 +48,30 @@ PR_SET_CHILD_SUBREAPER = 36
 
 
 class Counter:
-    """Wraps sensitivity.cloud_phases to count atom-runs (gravity, and magnetic)."""
+    """Counts atom-runs: wraps sensitivity.cloud_phases (gravity, and the magnetic phase with
+    it) and ApparatusModel.magnetic_phase_rad (every magnetic phase, Table 7's alone too)."""
 
     def __init__(self) -> None:
         self.gravity = 0
         self.magnetic = 0
-        self._inner = sensitivity.cloud_phases
+        self._cloud_phases = sensitivity.cloud_phases
+        self._magnetic = ApparatusModel.magnetic_phase_rad
 
-    def __call__(self, model, cloud, xi, clouds, nu0, magnetic=False):  # type: ignore[no-untyped-def]
-        self.gravity += xi.shape[1]
-        self.magnetic += xi.shape[1] if magnetic else 0
-        return self._inner(model, cloud, xi, clouds, nu0, magnetic)
+    def install(self) -> None:
+        def cloud_phases(model, cloud, xi, clouds, nu0, magnetic=False):  # type: ignore[no-untyped-def]
+            self.gravity += xi.shape[1]
+            return self._cloud_phases(model, cloud, xi, clouds, nu0, magnetic)
+
+        def magnetic_phase_rad(model, atoms, coils=None):  # type: ignore[no-untyped-def]
+            self.magnetic += len(atoms)
+            return self._magnetic(model, atoms, coils)
+
+        sensitivity.cloud_phases = cloud_phases  # type: ignore[assignment]
+        ApparatusModel.magnetic_phase_rad = magnetic_phase_rad  # type: ignore[method-assign]
+
+    def uninstall(self) -> None:
+        sensitivity.cloud_phases = self._cloud_phases
+        ApparatusModel.magnetic_phase_rad = self._magnetic  # type: ignore[method-assign]
 
 
 def naive_seconds_per_atom(model: ApparatusModel, n: int) -> tuple[float, float]:
@@ -174,7 +187,7 @@ def main() -> None:
     args = parser.parse_args()
     settings = MonteCarloSettings(n_atoms=args.atoms, n_seeds=args.seeds)
     counter = Counter()
-    sensitivity.cloud_phases = counter  # type: ignore[assignment]
+    counter.install()
     studies("table", settings)  # compile and warm the caches outside the timing
     times: dict[str, list[float]] = {"table": [], "exact": []}
     rows = {}
@@ -184,6 +197,7 @@ def main() -> None:
             seconds, rows[method] = studies(method, settings)
             times[method].append(seconds)
     grav, mag = counter.gravity, counter.magnetic
+    counter.uninstall()
     naive = 0.0
     for preset in PRESETS:
         model = ApparatusModel(load_apparatus(preset))
