@@ -39,12 +39,17 @@ def register(msub: argparse._SubParsersAction) -> None:
         "tables",
         help="regenerate Tables 1, 4, 5 (config1) or 6 (config2), and 7 (CSV, Markdown, PNG) "
         "by Monte Carlo; --preset config1,config2 runs both presets in one batch",
+        description="Tables 1, 4, 5 or 6, and 7 of one apparatus, or of several presets "
+        "(--preset config1,config2: one batch of jobs on one pool; with --out, each preset "
+        'into DIR/<preset>; with --json, {"presets": [...]}).',
     )
     add_config_options(tab)
     add_json_option(tab)
     _add_mc_options(tab)
     add_executor_options(tab)
-    tab.add_argument("--out", type=Path, metavar="DIR", help="write the tables into DIR")
+    tab.add_argument(
+        "--out", type=Path, metavar="DIR", help="write the tables into DIR (several presets: DIR/<preset>)"
+    )
     tab.add_argument(
         "--z0",
         choices=("config", "stationary"),
