@@ -48,7 +48,10 @@ def register(msub: argparse._SubParsersAction) -> None:
     _add_mc_options(tab)
     add_executor_options(tab)
     tab.add_argument(
-        "--out", type=Path, metavar="DIR", help="write the tables into DIR (several presets: DIR/<preset>)"
+        "--out",
+        type=Path,
+        metavar="DIR",
+        help="write the tables into DIR (several presets: DIR/<preset>)",
     )
     tab.add_argument(
         "--z0",
