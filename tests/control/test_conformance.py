@@ -5,11 +5,15 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import time
 from pathlib import Path
+
+import zenoh
 
 from gctl.backend_process import BackendProcess
 from gctl.conformance import check_rig
 from gctl.protocol.client import RigClient
+from gctl.protocol.keys import lease_wildcard
 from gctl.protocol.lease import Lease
 from gctl.protocol.transport import free_tcp_endpoint, open_session
 
@@ -54,6 +58,17 @@ def test_fake_rig_conforms_and_a_missing_rig_does_not() -> None:
     assert "FAIL [must  ] devices served" in missing.stdout
 
 
+def _wait_released(session: zenoh.Session, run_id: str, timeout_s: float = 20.0) -> None:
+    """Until no liveliness token of ``run_id``'s lease is seen on the rig."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        replies = session.liveliness().get(lease_wildcard("sim"), timeout=2.0)
+        if not any(r.ok is not None and str(r.ok.key_expr).endswith(run_id) for r in replies):
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"the lease of {run_id} is still seen after {timeout_s} s")
+
+
 def test_the_checks_take_the_lease(backend: tuple[str, BackendProcess]) -> None:
     """While a run holds the rig, the checks command nothing and name the holder; once it is
     released they run under a lease of their own, which they release at the end."""
@@ -70,6 +85,7 @@ def test_the_checks_take_the_lease(backend: tuple[str, BackendProcess]) -> None:
         refused = "FAIL [must  ] devices served: RigBusyError: rig 'sim' is held by run "
         assert refused in busy.stdout
         assert "run-holding" in busy.stdout and "raman acknowledges" not in busy.stdout
+        _wait_released(session, "run-holding")  # the undeclared token reaches the node
         results = check_rig(session, "sim")
         assert [r for r in results if not r.passed] == []
         lease = next(r for r in results if r.name == "rig lease followed")
