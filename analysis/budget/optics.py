@@ -14,7 +14,11 @@ and compensation phases at the campaign's detunings), times the finite-pulse res
 curvature [f(p + sigma) + f(p - sigma) - 2 f] / (2 f) in quadrature, since the weights'
 response is even in some of them (the mirror's residual rotation). The response factor is exact
 for a uniform acceleration; the source's phase does not scale as T^2 exactly, so its correction
-carries a term of half its size (ASSUMED).
+carries a term of half its size (ASSUMED). The opposite-k pair at the pi pulse
+(analysis.model.opposite_k) moves with the pulse length, Rabi frequency and waist terms and
+with the clouds' v_z (its detuning 2 k v is the velocity at the pi pulse, k g Delta_t); its
+own term is the four-state chain's truncation, 2 % of its correction (the transfer change of
+each atom is within 1 % rms of the engine's full ladder over the clouds' velocities, tested).
 """
 
 from __future__ import annotations
@@ -32,7 +36,9 @@ from gctl.config.schema import ApparatusConfig
 
 Array = NDArray[np.float64]
 CLOUDS = ("upper", "lower")
-EFFECTS = ("finite_pulses", "wavefront", "rotation", "apertures")
+EFFECTS = ("finite_pulses", "opposite_k", "wavefront", "rotation", "apertures")
+NEEDS = {"opposite_k": ("finite_pulses",)}  # an effect of the pulses: treated with them on
+OPPOSITE_K_MODEL_REL = 0.02  # the opposite-k chain's neglected states, of its correction
 
 
 @dataclass(frozen=True)
@@ -81,9 +87,11 @@ class DetectedSignal:
         return self.s0_eff(state, c) / self.s0_rad * response_factor(c, state.pi2_s)
 
 
-def _alone(cfg: ApparatusConfig, effect: str) -> ApparatusConfig:
-    """``cfg`` with only ``effect`` of the optics on."""
-    update = {e: e == effect for e in EFFECTS}
+def _alone(cfg: ApparatusConfig, effect: str, with_it: bool = True) -> ApparatusConfig:
+    """``cfg`` with only ``effect`` of the optics on (and what it needs; ``with_it`` false:
+    only what it needs)."""
+    on = {*NEEDS.get(effect, ()), *((effect,) if with_it else ())}
+    update = {e: e in on for e in EFFECTS}
     return cfg.model_copy(update={"optics": cfg.optics.model_copy(update=update)})
 
 
@@ -91,6 +99,7 @@ def _alone(cfg: ApparatusConfig, effect: str) -> ApparatusConfig:
 class OpticsResult:
     factor: float  # f: S0_eff / S0 (response included); G = -G0 D / (S0 f)
     corrections_rel: dict[str, float]  # the G correction of each effect alone, 1/f - 1
+    # (opposite_k: beyond finite pulses alone)
     terms: list[Term]
 
 
@@ -133,8 +142,10 @@ def optics_terms(sig: DetectedSignal) -> OpticsResult:
     f = sig.factor(base)
     corrections = {}
     for effect in EFFECTS:
-        if getattr(o, effect):
+        if getattr(o, effect) and all(getattr(o, e) for e in NEEDS.get(effect, ())):
             corrections[effect] = 1.0 / sig.factor(base, _alone(cfg, effect)) - 1.0
+            if effect in NEEDS:
+                corrections[effect] -= 1.0 / sig.factor(base, _alone(cfg, effect, False)) - 1.0
     rows: list[tuple[str, str, str, float, float, bool]] = [
         ("pi/2 pulse length", "pi2_s", "s", base.pi2_s, tol.pulse_duration_s, o.finite_pulses),
         ("pi pulse length", "pi_s", "s", base.pi_s, tol.pulse_duration_s, o.finite_pulses),
@@ -182,6 +193,20 @@ def optics_terms(sig: DetectedSignal) -> OpticsResult:
         sens = -(plus - minus) / (2.0 * sigma * f)
         curv = (plus + minus - 2.0 * f) / (2.0 * f)
         terms.append(Term(f"optics: {label}", "optics", unit, value, sigma, sens, 1, abs(curv)))
+    if "opposite_k" in corrections:
+        corr = corrections["opposite_k"]
+        terms.append(
+            Term(
+                "optics: opposite-k chain",
+                "optics",
+                "rel",
+                corr,
+                OPPOSITE_K_MODEL_REL * abs(corr),
+                1.0,
+                note="the four-state chain against the full ladder: 1 % rms of each atom's "
+                "transfer change (tests); 2 % of the correction stated",
+            )
+        )
     if o.finite_pulses:
         resp = response_factor(cfg, base.pi2_s) - 1.0
         terms.append(

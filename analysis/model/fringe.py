@@ -20,6 +20,12 @@ vertical velocity v_z relative to the chirp):
   response of a finite-pulse interferometer to an acceleration is larger by (4/pi - 1) tau / T
   (tau the pi/2 length, pulses centred at 0, T, 2T; Cheinet et al., IEEE TIM 57, 1141 (2008)):
   ``response_factor``.
+- opposite k (``optics.opposite_k``, with finite pulses): the retro-reflected beams' pair of
+  opposite k_eff at the pi pulse, 2 k g Delta_t off resonance, light-shifts each arm and takes
+  part of it out of the interferometer: the pi pulse's transfer v_2 of each arm becomes the
+  main block of analysis.model.opposite_k (second order in the opposite pair), arm a's 1 -> 0
+  (m_a) and arm b's 0 -> 1 (m_b): C = 2 (v_1 m_a v_3) conj(u_1 m_b u_3*). k v of arm b's
+  state at the pi pulse in the mirror's frame: delta + k_sign k (v0 - g T).
 - wavefront: a laser phase k r^2 / (2 R) at each pulse, theta_wf = k (r_1^2 - 2 r_2^2 + r_3^2)
   / (2 R) = k v_r^2 T^2 / R.
 - rotation: Coriolis, theta = 2 k ((Omega_res x v) . z) T^2, Omega_res the horizontal Earth
@@ -42,6 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from analysis.model.opposite_k import opposite_k_pi_pulse
 from analysis.model.trajectories import Atoms
 from gctl.config.schema import ApparatusConfig, Optics
 
@@ -100,6 +107,12 @@ class FringeModel:
         self.k_rad_m = cfg.k_eff_rad_m
         self.T_s = cfg.interferometer.T_s
         self.v0_m_s = cfg.v0_m_s
+        c = cfg.constants
+        self.recoil_rad_s = c.hbar_J_s * self.k_rad_m**2 / (2.0 * c.m_atom_kg)
+        # k v of arm b at the pi pulse, less the atom's detuning: k_sign k (v0 - g T)
+        self.kv_pi_offset_rad_s = (
+            k_sign * self.k_rad_m * (self.v0_m_s - cfg.environment.g_m_s2 * self.T_s)
+        )
         o = cfg.optics
         self.optics = o
         lat, az = math.radians(o.latitude_deg), math.radians(o.azimuth_deg)
@@ -120,11 +133,16 @@ class FringeModel:
             delta = self.k_sign * k * (atoms.vz_m_s - self.v0_m_s)
             omega0 = (1.0 + s.rabi_rel) * math.pi / s.pi_s
             taus = (s.pi2_s, s.pi_s, s.pi2_s)
+            omegas = [omega0 * np.exp(-2.0 * r2[j] / s.waist_m**2) for j in range(3)]
             (u1, v1), (_u2, v2), (u3, v3) = (
-                pulse_amplitudes(omega0 * np.exp(-2.0 * r2[j] / s.waist_m**2), delta, taus[j])
-                for j in range(3)
+                pulse_amplitudes(omegas[j], delta, taus[j]) for j in range(3)
             )
-            amp = 2.0 * (v1 * v2 * v3) * np.conj(u1 * v2 * np.conj(u3))
+            m_a, m_b = v2, v2
+            if o.opposite_k:
+                kv = delta + self.kv_pi_offset_rad_s
+                main, _ = opposite_k_pi_pulse(omegas[1], delta, kv, self.recoil_rad_s, s.pi_s)
+                m_a, m_b = main[:, 0, 1], main[:, 1, 0]
+            amp = 2.0 * (v1 * m_a * v3) * np.conj(u1 * m_b * np.conj(u3))
         theta = np.zeros(n)
         if o.wavefront:
             theta += 0.5 * k * s.curvature_1_m * (r2[0] - 2.0 * r2[1] + r2[2])

@@ -312,6 +312,11 @@ class Optics(Strict):
 
     enabled: bool = Field(False, description="treat the real optics (else ideal)")
     finite_pulses: bool = Field(True, description="square Rabi pulses (off: point pulses)")
+    opposite_k: bool = Field(
+        True,
+        description="with finite pulses: the retro-reflected pair of opposite k_eff at the pi "
+        "pulse (second order in its coupling, analysis.model.opposite_k)",
+    )
     pi2_duration_s: float = Field(10e-6, gt=0, le=1e-3, description="pi/2 pulse length")
     pi_duration_s: float = Field(20e-6, gt=0, le=2e-3, description="pi pulse length")
     beam_waist_m: float = Field(0.03, gt=1e-3, le=1.0, description="1/e^2 intensity radius")

@@ -49,7 +49,7 @@ def test_closing_paths_match_the_matrix_product(cfg2: ApparatusConfig) -> None:
     by scipy's expm, with the atom's Rabi frequency at each pulse and its Doppler detuning."""
     from scipy.linalg import expm
 
-    cfg = _optics(cfg2, wavefront=False, rotation=False, apertures=False)
+    cfg = _optics(cfg2, opposite_k=False, wavefront=False, rotation=False, apertures=False)
     o, T, k = cfg.optics, cfg.interferometer.T_s, cfg.k_eff_rad_m
     a = _atoms(6, seed=3)
     a = Atoms(a.x_m, a.y_m, a.z_m, a.vx_m_s, a.vy_m_s, cfg.v0_m_s + (a.vz_m_s - 2.6) * 3)
@@ -72,7 +72,7 @@ def test_closing_paths_match_the_matrix_product(cfg2: ApparatusConfig) -> None:
 
 def test_ideal_pulses_give_the_ideal_fringe(cfg2: ApparatusConfig) -> None:
     """On resonance on the axis of a wide beam: C = -1/2 for every atom (pi/2, pi, pi/2)."""
-    cfg = _optics(cfg2, wavefront=False, rotation=False, apertures=False)
+    cfg = _optics(cfg2, opposite_k=False, wavefront=False, rotation=False, apertures=False)
     fm = FringeModel(cfg, 1)
     atoms = Atoms(*(np.zeros(3) for _ in range(5)), np.full(3, cfg.v0_m_s))
     amp = fm.amplitude(atoms, OpticsState.of(cfg.optics))
