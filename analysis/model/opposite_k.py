@@ -22,16 +22,17 @@ centred like the two-level pulse (analysis.model.fringe): diag(e^{i e_n tau / 2}
 Why exact and not perturbative: at the default 20 us pi pulse and Delta_t = 1 ms, arm b's
 neighbour is |e_-1 - e_0| = 2 k g Delta_t = 3.7 Omega away, so (Omega / 2) / Delta = 0.13, but its
 light shift over the pulse, (Omega / 2)^2 tau / Delta = 0.2 rad, is not small: second-order
-time-dependent perturbation theory about the two-level pulse gets 60 % of the transfer's change
-on axis; and in the clouds' tails (|delta| ~ 2 Omega) a dressed state of the resonant pair
-crosses e_-1, where no expansion in (Omega / 2) / Delta holds. The four states are the first
-order of the ladder (one opposite-k step from each arm).
+time-dependent perturbation theory about the two-level pulse gets ~60 % of the transfer's change
+on axis with k up (the wrong sign with k down); and in the clouds' tails (|delta| ~ 2 Omega) a
+dressed state of the resonant pair crosses e_-1, where no expansion in (Omega / 2) / Delta
+holds. The four states are the first order of the ladder (one opposite-k step from each arm).
 
-Neglected: the states two steps away (|1, p - 2 hbar k> at e_-2 = 4 w_r - 2 k v, 8 Omega from
-e_-1 for k up, and |2, p + 3 hbar k>): amplitude ~(Omega / 2)^2 / (Delta_-1 Delta_-2) ~ 0.015,
-changing the transfer by < 3e-3 over the clouds' velocities (tested against the full ladder).
-At the pi/2 pulses k v ~ k g T (500 Omega): a light shift of ~1e-6 rad, common to close and far,
-left out. Tests: the far-detuned light shift (Omega^2 / (4 Delta) of each level) and the
+Neglected: the states two steps away (|1, p - 2 hbar k>, E_-2 - E_0 = 4 w_r - 2 k v = 4.6 Omega
+with k up and 8.3 Omega from e_-1; |2, p + 3 hbar k>): amplitude ~(Omega / 2)^2 / (Delta_-1
+Delta_-2) ~ 0.015; each atom's transfer is off by 3e-4 rms over the clouds' velocities (1 % of
+the pair's own change), up to ~1e-2 of an amplitude in the tails (tested against the full
+ladder). At the pi/2 pulses k v ~ k g T (500 Omega): a light shift of ~1e-6 rad, common to close
+and far, left out. Tests: the far-detuned light shift (Omega^2 / (4 Delta) of each level) and the
 double-diffraction closed form at the apogee (v = 0, both pairs resonant).
 """
 
