@@ -31,12 +31,13 @@ states n (p + n hbar k, F=1 for even n, F=2 for odd), energies in the frame of t
 v the velocity along k of the n = 0 state in the frame of the retro mirror (E_0 = 0, E_1 =
 delta), neighbours coupled by Omega / 2. At the pi pulse v = g Delta_t (the clouds' apogee is
 Delta_t = 1 ms later: the paper's velocity selection) and the opposite pair is only 2 k v =
-3e5 rad/s ~ 2 Omega off resonance: it light-shifts the two arms differently and takes
-population out of the interferometer. Further down the ladder E_-3 - E_-2 = 2 k (v_rec - v) +
-delta is only 0.4 Omega (v = 9.8 mm/s is close to v_rec = 11.8 mm/s), so the ladder is kept
-from n = -5 to 6 (``LADDER``; ten more states change the amplitudes by < 2e-9). At the pi/2
-pulses v ~ g T and 2 k v ~ 7e7 rad/s ~ 500 Omega: a population of ~(Omega / 2 k v)^2 ~ 5e-6
-and a phase of ~Omega^2 tau / (8 k v) ~ 1e-6 rad, common to close and far, left out. A chain
+5.9e5 rad/s ~ 3.7 Omega off resonance (k = 2.99e7 /m at 420 nm, the 20 us pi pulse): it takes
+a velocity-dependent part of each arm out of the interferometer. Further down the ladder
+E_-3 - E_-2 = 2 k (v_rec - v) + delta = 4.6 Omega + delta (v = 9.8 mm/s, v_rec = 21.8 mm/s);
+the ladder is kept from n = -5 to 6 (``LADDER``: six more states change the amplitudes by
+1e-14, six fewer by 1.3e-5; tests/full/test_pulses.py). At the pi/2 pulses v ~ g T and
+2 k v ~ 1.3e8 rad/s ~ 800 Omega: a population of ~(Omega / 2 k v)^2 ~ 2e-6 and a phase of
+~Omega^2 tau / (8 k v) ~ 5e-7 rad, common to close and far, left out. A chain
 has no closed loops, so the coupling phases of the opposite pair cancel from every amplitude;
 the ladder's states other than 0 and 1 leave the interferometer (2 v_rec T away) and are
 detected with the probability the last pulse gives them on their own resonance.

@@ -20,6 +20,9 @@ from sim_backend.full.pulses import (
 )
 
 OMEGA = math.pi / 20e-6  # rad/s: the default pi pulse
+K_EFF = 4 * math.pi / 420.2989e-9  # rad/m: the presets' two-photon k_eff (420 nm)
+RECOIL = 0.5 * K_EFF * 1.054571817e-34 * K_EFF / (86.909180 * 1.66053907e-27)  # k v_rec / 2
+OFFSET = K_EFF * 9.81e-3  # k g Delta_t
 TAU_PI = 20e-6
 I0 = LADDER.index(0)
 
@@ -116,9 +119,9 @@ def test_double_diffraction_at_the_apogee() -> None:
 
 def test_ladder_truncation_is_converged() -> None:
     """At the default pi pulse and the 1 ms apogee offset (k v = k g 1 ms), the twelve states
-    of LADDER give the main block and the strays as eighteen do, to 1e-8 (six states: 8e-3)."""
-    k, v_rec = 1.61e7, 0.0118
-    recoil = 0.5 * k * v_rec
+    of LADDER give the main block and the strays as eighteen do, to 1e-8 (measured 1e-14; six
+    states: 1.3e-5, four: 2.6e-3)."""
+    k, recoil = K_EFF, RECOIL
     kv = np.full(2, k * 9.81e-3)
     delta = np.array([0.0, 0.3 * OMEGA])
     omega = np.full(2, OMEGA)
@@ -131,11 +134,6 @@ def test_ladder_truncation_is_converged() -> None:
     stray_wide = 1 - np.sum(np.abs(u_wide[:, j0 : j0 + 2, j0]) ** 2, axis=1)
     np.testing.assert_allclose(stray_kept, stray_wide, atol=1e-8)
     assert np.all(stray_kept > 1e-3)  # the opposite pair at 2 k g Delta_t ~ 2 Omega matters
-
-
-K_EFF = 1.61e7
-RECOIL = 0.5 * K_EFF * 0.0118  # w_r = k v_rec / 2
-OFFSET = K_EFF * 9.81e-3  # k g Delta_t
 
 
 def test_ladder_table_interpolates_the_exact_ladder() -> None:
