@@ -21,11 +21,16 @@ def run(*args: str) -> subprocess.CompletedProcess[str]:
     return subprocess.run([*GCTL, *args], capture_output=True, text=True, timeout=300)
 
 
-def test_tables_writes_every_file(tmp_path: Path) -> None:
-    out = run(
-        "model", "tables", "--preset", "config2", "--atoms", "100", "--seeds", "2",
-        "--out", str(tmp_path), "--json",
+def tables(preset: str, atoms: int, *more: str) -> subprocess.CompletedProcess[str]:
+    """``gctl model tables --preset PRESET --atoms N --seeds 2 --json ...``."""
+    return run(
+        "model", "tables", "--preset", preset, "--atoms", str(atoms), "--seeds", "2", "--json",
+        *more,
     )  # fmt: skip
+
+
+def test_tables_writes_every_file(tmp_path: Path) -> None:
+    out = tables("config2", 100, "--out", str(tmp_path))
     assert out.returncode == 0, out.stderr
     assert "Monte Carlo" in out.stderr  # the progress bar
     data = json.loads(out.stdout)
@@ -50,16 +55,13 @@ def test_tables_writes_every_file(tmp_path: Path) -> None:
 
 def test_tables_of_both_presets_in_one_run(tmp_path: Path) -> None:
     # One batch for both presets: each into its own directory, the same figures as alone
-    both = run(
-        "model", "tables", "--preset", "config2,config1", "--atoms", "20", "--seeds", "2",
-        "--out", str(tmp_path), "--json",
-    )  # fmt: skip
+    both = tables("config2,config1", 20, "--out", str(tmp_path))
     assert both.returncode == 0, both.stderr
     docs = json.loads(both.stdout)["presets"]
     assert [d["preset"] for d in docs] == ["config2", "config1"]
     assert (tmp_path / "config1" / "table5.csv").is_file()
     assert (tmp_path / "config2" / "table6.csv").is_file()
-    alone = run("model", "tables", "--preset", "config2", "--atoms", "20", "--seeds", "2", "--json")
+    alone = tables("config2", 20)
     assert alone.returncode == 0, alone.stderr
     assert json.loads(alone.stdout)["tables"] == docs[0]["tables"]
 
