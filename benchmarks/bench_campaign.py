@@ -47,6 +47,7 @@ def campaign_rate(
             f"measurement.total_shots={n_shots}",
             f"measurement.shots_per_block={min(100, n_shots // 4)}",
             f"window={window}",
+            "calibration=true",  # throughput only: the short naive run need not give G
         ],
     )
     endpoint = free_tcp_endpoint()
