@@ -140,6 +140,26 @@ def first_replies(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply]:
     return replies
 
 
+def first_replies_unless(
+    handler: zenoh.Handler[zenoh.Reply], give_up: Callable[[], bool]
+) -> list[zenoh.Reply] | None:
+    """``first_replies``, or None once ``give_up()`` is true while no reply has come (e.g. the
+    node that took the query lost its liveliness token: Zenoh ends a query to a closed link at
+    once, but a node gone silent holds it until the timeout). Polls, from 50 us up to 5 ms."""
+    wait_s = 5e-5
+    while True:
+        try:
+            first = handler.try_recv()
+        except zenoh.ZError:
+            return []  # the query ended without a reply
+        if first is not None:
+            return [first, *(_waiting(handler) or [])]
+        if give_up():
+            return None
+        time.sleep(wait_s)
+        wait_s = min(2 * wait_s, 5e-3)
+
+
 def _waiting(handler: zenoh.Handler[zenoh.Reply]) -> list[zenoh.Reply] | None:
     """The replies waiting in ``handler`` now ([]), or None once the query has ended."""
     replies: list[zenoh.Reply] = []
@@ -195,10 +215,18 @@ class Pending(Generic[M]):
         self._node = node
         self._late = late
 
-    def result(self) -> M:
+    def result(self, give_up: Callable[[], bool] | None = None) -> M:
+        """The reply; with ``give_up``, NoReplyError as soon as it is true while none has come
+        (``first_replies_unless``)."""
         if self._late is not None:
             self._late.check()
-        replies = first_replies(self._handler)
+        if give_up is None:
+            replies = first_replies(self._handler)
+        else:
+            found = first_replies_unless(self._handler, give_up)
+            if found is None:
+                raise NoReplyError(f"{self._device}: no reply, and its node has left")
+            replies = found
         result = parse_replies(self._device, replies, self._reply_type, self._node)
         if self._late is not None:
             self._late.add(self._device, self._handler)

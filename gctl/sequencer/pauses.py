@@ -83,6 +83,11 @@ class PauseControl:
             self.machine.to("stopping", "stop requested")
         return self.stop.is_set()
 
+    def node_left(self) -> bool:
+        """A node serving the run's devices lost its token: replies still awaited are given up
+        (the shots are run again once the rig is back)."""
+        return bool(self.lost)
+
     def on_node_lost(self, node: str) -> None:
         """A liveliness token gone: a lost node."""
         self.lost.append(node)

@@ -24,9 +24,10 @@ M_co = TypeVar("M_co", bound=Message, covariant=True)
 
 
 class Reply(Protocol[M_co]):
-    """A request in flight; ``result()`` waits for the reply (RigError subclasses on failure)."""
+    """A request in flight; ``result()`` waits for the reply (RigError subclasses on failure);
+    with ``give_up``, NoReplyError as soon as ``give_up()`` is true while no reply has come."""
 
-    def result(self) -> M_co: ...
+    def result(self, give_up: Callable[[], bool] | None = None) -> M_co: ...
 
 
 class Subscription(Protocol):

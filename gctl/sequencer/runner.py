@@ -309,7 +309,7 @@ class Sequencer:
             nonlocal lost, rejected
             k, trigger, reply = pending.popleft()
             try:
-                shot = reply.result()
+                shot = reply.result(give_up=self.pauses.node_left)
             except NoReplyError as exc:
                 missed.append(k)
                 lost = lost or str(exc)

@@ -2,8 +2,10 @@
 plain zenoh and json (no gctl imports): proves the sequencer talks to devices, not to the
 simulator. Shots lie on an ellipse whose phase is pi/2 plus a linear function of the detuning.
 
-Usage: python fake_rig.py ENDPOINT [EXIT_AFTER]   (prints "ready" when serving; stops on SIGTERM;
-with EXIT_AFTER it dies abruptly, like a crash, at that many shots)
+Usage: python fake_rig.py ENDPOINT [EXIT_AFTER [hang]]   (prints "ready" when serving; stops on
+SIGTERM; with EXIT_AFTER it dies abruptly, like a crash, at that many shots; with "hang" it first
+goes silent there for HANG_S, like a node whose link stays up: its liveliness token withdrawn,
+printing "hung UNIX_TIME", the queries it holds unanswered)
 """
 
 import json
@@ -49,7 +51,19 @@ limits = {
 }
 rng = random.Random(1)
 exit_after = int(sys.argv[2]) if len(sys.argv) > 2 else -1
+hang = len(sys.argv) > 3 and sys.argv[3] == "hang"
+HANG_S = 8.0
 n_shots = [0]
+held = []  # queries a silent node holds (a dropped query would be ended at once)
+tokens = []
+silent = threading.Event()
+
+
+def go_silent():
+    tokens.pop().undeclare()
+    silent.set()
+    print("hung", time.time(), flush=True)
+    threading.Timer(HANG_S, os._exit, (3,)).start()
 
 
 def invalid(query, message):
@@ -83,6 +97,11 @@ def limits_of(device):
 
 
 def shot(query):
+    if n_shots[0] == exit_after and hang and not silent.is_set():
+        go_silent()
+    if silent.is_set():
+        held.append(query)
+        return
     if n_shots[0] == exit_after:
         os._exit(3)
     n_shots[0] += 1
@@ -122,6 +141,9 @@ def on_lease(sample):
 
 def info_of(device):
     def handle(query):
+        if silent.is_set():
+            held.append(query)
+            return
         info = {"schema_version": 1, "node": "fake_rig", "lease": next(iter(leases), None)}
         query.reply(f"gctl/{RIG}/{device}/info", json.dumps(info))
 
@@ -146,11 +168,12 @@ def main():
         for device in ("raman", "source_mass", "coils"):
             keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/cmd", command(device)))
             keep.append(session.declare_queryable(f"gctl/{RIG}/{device}/limits", limits_of(device)))
-        token = session.liveliness().declare_token(f"gctl/{RIG}/node/fake_rig")
+        tokens.append(session.liveliness().declare_token(f"gctl/{RIG}/node/fake_rig"))
         print("ready", flush=True)
         while not stop.wait(0.1):
             pass
-        token.undeclare()
+        for token in tokens:
+            token.undeclare()
         keep.clear()
 
 

@@ -41,12 +41,17 @@ def start_rig(endpoint: str, *extra: str) -> subprocess.Popen[str]:
     return rig
 
 
-def test_campaign_against_fake_rig(tmp_path: Path) -> None:
+def campaign_through_a_restart(
+    tmp_path: Path, *crash: str
+) -> tuple[subprocess.CompletedProcess[str], str]:
+    """A campaign on a fake rig started with ``crash`` (fake_rig.py's EXIT_AFTER [hang]), which
+    is started afresh once that one has died. Returns the sequencer's run and what the crashing
+    rig printed after "ready"."""
     endpoint = free_tcp_endpoint()
     plan = tmp_path / "plan.toml"
     plan.write_text(PLAN)
     log_path = tmp_path / "fake.mcap"
-    crashing = start_rig(endpoint, "300")
+    crashing = start_rig(endpoint, *crash)
     rig = None
     try:
         argv = ["campaign", "run", str(plan), "--connect", endpoint, "--out", str(log_path)]
@@ -56,7 +61,8 @@ def test_campaign_against_fake_rig(tmp_path: Path) -> None:
             stderr=subprocess.PIPE,
             text=True,
         )
-        assert crashing.wait(timeout=60) == 3  # died at its 300th shot, queries in flight
+        assert crashing.wait(timeout=60) == 3  # died at its EXIT_AFTER-th shot, queries in flight
+        printed = crashing.stdout.read() if crashing.stdout else ""
         rig = start_rig(endpoint)
         stdout, stderr = sequencer.communicate(timeout=120)
     finally:
@@ -65,7 +71,25 @@ def test_campaign_against_fake_rig(tmp_path: Path) -> None:
                 proc.terminate()
                 proc.wait(timeout=10)
     assert sequencer.returncode == 0, stderr
-    done = subprocess.CompletedProcess(argv, 0, stdout, stderr)
+    return subprocess.CompletedProcess(argv, 0, stdout, stderr), printed
+
+
+def test_a_silent_node_is_given_up_at_once(tmp_path: Path) -> None:
+    """A node that withdraws its liveliness token but keeps its link (and the shot queries it
+    took) unanswered: the run pauses within 2 s, not when the queries time out or the link
+    closes (8 s later), and completes with every shot once when a rig is back."""
+    done, printed = campaign_through_a_restart(tmp_path, "150", "hang")
+    hung_at = float(printed.split()[1])
+    log = read_log(tmp_path / "fake.mcap")
+    pause = next(e for e in log.events if e.kind == "pause")
+    assert 0 <= pause.t_unix_s - hung_at < 2.0, (pause, hung_at)
+    assert json.loads(done.stdout.rsplit("SIM_BACKEND_LOADED", 1)[0])["status"] == "completed"
+    assert log.n_shots == 10 * 40 + 320 == len(set(log.shots["shot_id"].tolist()))
+
+
+def test_campaign_against_fake_rig(tmp_path: Path) -> None:
+    done, _ = campaign_through_a_restart(tmp_path, "300")
+    log_path = tmp_path / "fake.mcap"
     out, flag = done.stdout.rsplit("SIM_BACKEND_LOADED", 1)
     assert flag.strip() == "False"
     result = json.loads(out)

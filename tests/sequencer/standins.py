@@ -29,7 +29,7 @@ from gctl.records import ScanFit
 class Done:
     value: Any
 
-    def result(self) -> Any:
+    def result(self, give_up: Callable[[], bool] | None = None) -> Any:
         if isinstance(self.value, Exception):
             raise self.value
         return self.value
