@@ -59,19 +59,22 @@ class Differences:
         return float(self.d_rad.mean())
 
     @property
+    def external_err_rad(self) -> float:
+        """The units' scatter, s / sqrt(n) (NaN below 2 units)."""
+        n = self.d_rad.size
+        return float(self.d_rad.std(ddof=1) / math.sqrt(n)) if n > 1 else math.nan
+
+    @property
     def std_err_rad(self) -> float:
         """The larger of the external and internal standard errors (``standard_error``)."""
-        n = self.d_rad.size
-        external = float(self.d_rad.std(ddof=1) / np.sqrt(n)) if n > 1 else float("nan")
-        return standard_error(external, float(self.var_rad2.sum()), n)
+        return standard_error(self.external_err_rad, float(self.var_rad2.sum()), self.d_rad.size)
 
     @property
     def birge_ratio(self) -> float:
         """External over internal standard error: ~1 +- 1/sqrt(2 (n - 1)) when the fits'
         errors describe the scatter."""
-        n = self.d_rad.size
-        internal = math.sqrt(float(self.var_rad2.sum())) / n
-        return float(self.d_rad.std(ddof=1) / math.sqrt(n)) / internal if n > 1 else math.nan
+        internal = math.sqrt(float(self.var_rad2.sum())) / self.d_rad.size
+        return self.external_err_rad / internal if internal > 0 else math.nan
 
 
 def standard_error(external_rad: float, internal_var_sum_rad2: float, n: int) -> float:

@@ -199,7 +199,10 @@ def test_analyze_prints_and_writes_the_budget(tmp_path: object) -> None:
         check=True,
         timeout=300,
     )
-    g = json.loads(proc.stdout)["G"]
+    doc = json.loads(proc.stdout)
+    (phi,) = doc["phi_r_fc"]  # 4 units: the scatter, 1.2x the fit errors, sets the error
+    assert phi["n_units"] == 4 and 0.5 < phi["birge_ratio"] < 2.0
+    g = doc["G"]
     ppm = [t["contribution_ppm"] for t in g["budget"]]
     assert ppm == sorted(ppm, reverse=True) and len(ppm) > 30
     assert g["sys_ppm"] == pytest.approx(g["budget_sys_ppm"])
