@@ -38,6 +38,7 @@ from gctl.wiring import analysis_ports, zenoh_rig
 PLAN = [
     "scan.enabled=false",
     "measurement.shots_per_block=20",
+    "measurement.k_reversal=false",  # one k_eff direction (the default plan reverses it)
     "measurement.total_shots=80",  # 4 blocks, FCCF: no G (a calibration run)
     "calibration=true",
     "model_atoms=200",

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -20,6 +23,27 @@ def test_default_plan_is_valid_and_sized() -> None:
     assert cost.n_shots == 13000
     assert 10_000 <= cost.n_shots <= 40_000  # ~10-30 s at ~1-3 kshots/s
     assert "mass moves" in cost.summary_lines()[0]
+
+
+def test_the_shipped_default_plan_reverses_k_through_the_cli() -> None:
+    """The design point needs k reversal (the short-coil pulse's eddy currents do not change
+    sign with k_eff: docs/budget.md), so the plan `gctl campaign run` runs by default, as
+    `gctl campaign default-plan` prints it, reverses k_eff; a plan that omits the field keeps
+    one direction."""
+    done = subprocess.run(
+        [sys.executable, "-m", "gctl", "campaign", "default-plan"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert done.returncode == 0, done.stderr
+    shipped = tomllib.loads(done.stdout)
+    assert shipped["measurement"]["k_reversal"] is True
+    plan, _ = load_plan(None)
+    blocks = schedule.measurement_blocks(plan)
+    assert all(b.k_reversal for b in blocks) and schedule.g_problems(plan) == []
+    omitted = load_plan(None, ["measurement.k_reversal=false"])[0]
+    assert not any(b.k_reversal for b in schedule.measurement_blocks(omitted))
 
 
 def test_measurement_blocks_follow_the_pattern() -> None:

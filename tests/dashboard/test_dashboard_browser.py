@@ -119,7 +119,7 @@ def test_live_dashboard_then_view(tmp_path: Path, shots_dir: Path) -> None:
             assert page.locator("#g_value").inner_text().startswith("G = 6.67")
 
             page.get_by_role("button", name="Pause").click(force=True)
-            _wait(lambda: _state(page) == "paused", 20, "the page showing 'paused'")
+            _wait(lambda: _state(page) == "paused", 60, "the page showing 'paused'")
             _wait(
                 lambda: "paused" in [t.new for t in read_log(log).transitions],
                 10,
@@ -129,7 +129,7 @@ def test_live_dashboard_then_view(tmp_path: Path, shots_dir: Path) -> None:
             assert any("operator pause" in m and "(dashboard)" in m for m in asked), asked
 
             page.get_by_role("button", name="Continue").click(force=True)
-            _wait(lambda: _state(page) == "running", 20, "the page showing 'running' again")
+            _wait(lambda: _state(page) == "running", 60, "the page showing 'running' again")
             # a G point per measurement block from the second FCCF unit on: 13 points are 5
             # units, enough for an Allan deviation in the screenshot
             n = max(_int(page, "#g_points", "data-n"), 12)

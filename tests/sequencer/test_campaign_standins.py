@@ -23,6 +23,7 @@ PLAN = [
     "scan.offsets_hz=[-1e6, 0.0, 1e6]",
     "scan.shots_per_point=12",
     "measurement.shots_per_block=20",
+    "measurement.k_reversal=false",  # one k_eff direction (the default plan reverses it)
     "measurement.total_shots=160",  # 8 blocks: FCCF FCCF
 ]
 PREDICTED = {"close": -17e6, "far": 53e6}

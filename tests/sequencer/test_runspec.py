@@ -27,6 +27,7 @@ PLAN = [
     "scan.offsets_hz=[-1e6, 0.0, 1e6]",
     "scan.shots_per_point=12",
     "measurement.shots_per_block=20",
+    "measurement.k_reversal=false",  # one k_eff direction (the default plan reverses it)
     "measurement.total_shots=160",
     "backend_seed=40",
 ]
