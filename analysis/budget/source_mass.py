@@ -31,12 +31,10 @@ from numpy.typing import NDArray
 
 from analysis.budget.covariance import (
     PARAMS,
-    MetrologyCovariance,
     Source,
     X,
     Y,
     Z,
-    propagate,
     sources,
 )
 from analysis.budget.terms import Term
@@ -193,9 +191,3 @@ def source_mass_terms(model: ApparatusModel, s0_rad: float) -> list[Term]:
             )
         )
     return terms
-
-
-def metrology_covariance(model: ApparatusModel, s0_rad: float) -> MetrologyCovariance:
-    """The source-mass lines' covariance (analysis.budget.covariance) for S0."""
-    sens = copy_sensitivities(CopyPhases(model), s0_rad)
-    return propagate(model.cfg.source_mass, model.cfg.tolerances, sens)

@@ -6,13 +6,14 @@ independent at its marginal sigma, for the source mass and for the whole systema
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from analysis.budget.covariance import MetrologyCovariance
-from analysis.budget.source_mass import metrology_covariance
+from analysis.budget.covariance import MetrologyCovariance, propagate
+from analysis.budget.source_mass import CopyPhases, copy_sensitivities
 from analysis.gvalue import AnalysisSettings, CampaignModel, GResult
 from gctl.config.schema import ApparatusConfig
 
@@ -82,7 +83,16 @@ class CorrelationReport:
         }
 
 
-def design_correlations(cfg: ApparatusConfig, g: GResult) -> CorrelationReport:
-    """The report for the design budget ``g`` of ``cfg`` (k_eff up, its S0)."""
-    model = CampaignModel(cfg, AnalysisSettings()).model(1)
-    return CorrelationReport.of(metrology_covariance(model, g.s0_rad), g.sys_rel)
+def design_correlations(
+    cfg: ApparatusConfig, g: GResult, k_signs: Sequence[int] = (1,)
+) -> CorrelationReport:
+    """The report for the design budget ``g`` of ``cfg`` measured on the k_eff directions
+    ``k_signs`` (analysis.budget_studies.design): each copy parameter's d(G/G)/dp is the mean
+    over the directions (they weigh the same), each of its own S0."""
+    cm = CampaignModel(cfg, AnalysisSettings())
+    sens = []
+    for k in k_signs:
+        s0_rad = cm.source_rad(k, "close") - cm.source_rad(k, "far")
+        sens.append(copy_sensitivities(CopyPhases(cm.model(k)), s0_rad))
+    cov = propagate(cfg.source_mass, cfg.tolerances, np.mean(sens, axis=0))
+    return CorrelationReport.of(cov, g.sys_rel)

@@ -152,10 +152,12 @@ def evaluate(
     settings: AnalysisSettings,
     far_dz_m: float | None = None,
     delta_t_s: float | None = None,
+    k_signs: Sequence[int] = (1, -1),
 ) -> BudgetPoint:
-    """The design budget at the point (``at_point``)."""
+    """The design budget at the point (``at_point``), measured on the k_eff directions
+    ``k_signs`` (default: reversed, as the default plan measures)."""
     point = at_point(cfg, z0_m, T_s, far_dz_m, delta_t_s)
-    g = design_budget(point, settings)
+    g = design_budget(point, settings, k_signs=k_signs)
     assert g.budget is not None  # systematics on: design_budget's settings
     top = tuple((t.name, t.contribution_rel * 1e6) for t in g.budget.sorted()[:3])
     far, inter = point.source_mass.positions.far, point.interferometer
@@ -189,6 +191,7 @@ def _extend_row(
     axes: tuple[float, float | None, float | None],
     settings: AnalysisSettings,
     tick: Callable[[], None],
+    k_signs: Sequence[int],
 ) -> list[BudgetPoint]:
     """The points added beyond the edge of ``row`` (sorted in z0) while its minimum is there,
     one grid step at a time, up to MAX_EXTEND (none for a one-point row)."""
@@ -200,7 +203,7 @@ def _extend_row(
             break
         step = row[1].z0_m - row[0].z0_m
         z = row[0].z0_m - step if i == 0 else row[-1].z0_m + step
-        p = evaluate(cfg, z, T_s, settings, far_dz, dt)
+        p = evaluate(cfg, z, T_s, settings, far_dz, dt, k_signs)
         tick()
         added.append(p)
         row = sorted([*row, p], key=lambda q: q.z0_m)
@@ -215,12 +218,14 @@ def optimize_budget(
     tick: Callable[[], None] = lambda: None,
     far_dz_values_m: Sequence[float] | None = None,
     delta_t_values_s: Sequence[float] | None = None,
+    k_signs: Sequence[int] = (1, -1),
 ) -> BudgetOptimum:
     """The grid z0 + offsets x T x far dz x Delta_t (``tick`` after each budget; far dz and
     Delta_t None: the config's only, and a far dz list on a removed far position or a Delta_t
     list on a config that gives v0 is a PointError, raised before any budget), each (T, far dz,
     Delta_t) row extended in z0 (up to MAX_EXTEND steps) while its minimum is on an edge, then
-    the parabola in z0 through the best point and its neighbours (evaluated; kept if better)."""
+    the parabola in z0 through the best point and its neighbours (evaluated; kept if better);
+    every budget on the k_eff directions ``k_signs``."""
     fars: list[float | None] = [None] if far_dz_values_m is None else list(far_dz_values_m)
     dts: list[float | None] = [None] if delta_t_values_s is None else list(delta_t_values_s)
     for far_dz in fars:
@@ -230,20 +235,21 @@ def optimize_budget(
         if dt is not None:
             launch_at(cfg, dt)
     z0 = cfg.interferometer.z0_m
-    start = evaluate(cfg, z0, cfg.interferometer.T_s, settings)
+    start = evaluate(cfg, z0, cfg.interferometer.T_s, settings, k_signs=k_signs)
     tick()
     grid = []
     for T in T_values_s:
         for dt in dts:
             for far_dz in fars:
                 for dz in sorted(z0_offsets_m):
-                    grid.append(evaluate(cfg, z0 + dz, T, settings, far_dz, dt))
+                    grid.append(evaluate(cfg, z0 + dz, T, settings, far_dz, dt, k_signs))
                     tick()
     rows: dict[tuple[float, float | None, float | None], list[BudgetPoint]] = {}
     for p in grid:
         rows.setdefault(p.axes, []).append(p)
     for axes, row in rows.items():  # every row whose minimum is on an edge, not the best only
-        grid += _extend_row(cfg, sorted(row, key=lambda q: q.z0_m), axes, settings, tick)
+        row = sorted(row, key=lambda q: q.z0_m)
+        grid += _extend_row(cfg, row, axes, settings, tick, k_signs)
     best = min([start, *grid], key=lambda p: p.sys_ppm)
     row = sorted((p for p in grid if p.axes == best.axes), key=lambda p: p.z0_m)
     i = row.index(best) if best in row else 0
@@ -251,7 +257,7 @@ def optimize_budget(
         trio = row[i - 1 : i + 2]
         zv = parabola_vertex([p.z0_m for p in trio], [p.sys_ppm for p in trio])
         T_best, far_best, dt_best = best.axes
-        refined = evaluate(cfg, zv, T_best, settings, far_best, dt_best)
+        refined = evaluate(cfg, zv, T_best, settings, far_best, dt_best, k_signs)
         tick()
         grid.append(refined)
         best = min(best, refined, key=lambda p: p.sys_ppm)

@@ -98,6 +98,22 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="machine-readable JSON output")
 
 
+def add_direction_option(parser: argparse._ActionsContainer) -> None:
+    """``--one-direction``: a design budget of k_eff up alone (``k_signs(args)``)."""
+    parser.add_argument(
+        "--one-direction",
+        action="store_true",
+        help="the budget of one k_eff direction (k up), where the magnetic terms do not cancel "
+        "(default: k_eff reversed, both directions weighing the same, as the default plan "
+        "measures; docs/budget.md)",
+    )
+
+
+def k_signs(args: argparse.Namespace) -> tuple[int, ...]:
+    """The k_eff directions of a design budget: (1,) with ``--one-direction``, else (1, -1)."""
+    return (1,) if args.one_direction else (1, -1)
+
+
 def apparatus_from_args(args: argparse.Namespace) -> ApparatusConfig:
     try:
         preset = args.preset

@@ -9,8 +9,10 @@ from gctl.cli.common import (
     DESIGN_PRESET,
     UserError,
     add_config_options,
+    add_direction_option,
     add_json_option,
     apparatus_from_args,
+    k_signs,
     plain,
     print_json,
 )
@@ -52,6 +54,7 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="a measurement at the config's Raman detuning in both positions, without gradient "
         "compensation (as MAGIA measured; default: at the model's Delta nu_0)",
     )
+    add_direction_option(budget)
     budget.set_defaults(func=cmd_budget)
 
     model_studies.register(msub)  # optimize, tables, paper-report (issue #3)
@@ -114,9 +117,10 @@ def cmd_budget(args: argparse.Namespace) -> int:
         raise UserError("--top must be >= 1 and --model-atoms >= 100")
     atoms = args.model_atoms - args.model_atoms % 2
     settings = AnalysisSettings(model_atoms=atoms, budget_atoms=min(atoms, 4000))
-    g = design_budget(cfg, settings, compensated=not args.uncompensated)
+    directions = k_signs(args)
+    g = design_budget(cfg, settings, compensated=not args.uncompensated, k_signs=directions)
     report = budget_report(g)
-    correlations = design_correlations(cfg, g)
+    correlations = design_correlations(cfg, g, directions)
     written = []
     if args.plots:
         from analysis.plots import plot_budget_report
@@ -129,6 +133,7 @@ def cmd_budget(args: argparse.Namespace) -> int:
             {
                 "preset": cfg.name,
                 "z0_m": cfg.interferometer.z0_m,
+                "k_signs": list(directions),
                 **report.as_json(),
                 "metrology_correlations": correlations.as_json(),
                 "plots": written,
@@ -138,7 +143,8 @@ def cmd_budget(args: argparse.Namespace) -> int:
     print(
         f"design budget of {cfg.name} (z0 = {cfg.interferometer.z0_m * 1e3:.2f} mm, optics "
         f"{'treated' if cfg.optics.enabled else 'ideal'}"
-        f"{', uncompensated' if args.uncompensated else ''}), ppm of G:"
+        f"{', uncompensated' if args.uncompensated else ''}; "
+        f"{'one k_eff direction' if args.one_direction else 'k_eff reversed'}), ppm of G:"
     )
     print("\n".join(report.table_lines(args.top)))
     print("\n".join(correlations.table_lines()))

@@ -7,7 +7,13 @@ from __future__ import annotations
 import argparse
 from typing import TYPE_CHECKING
 
-from gctl.cli.common import UserError, apparatus_from_args, print_json
+from gctl.cli.common import (
+    UserError,
+    add_direction_option,
+    apparatus_from_args,
+    k_signs,
+    print_json,
+)
 from gctl.cli.execution import progress_bar
 
 if TYPE_CHECKING:
@@ -46,6 +52,7 @@ def add_options(opt: argparse.ArgumentParser) -> None:
         "when the config gives v0_m_s)",
     )
     g.add_argument("--model-atoms", type=int, default=2000, help="atoms per cloud (2000)")
+    add_direction_option(g)
 
 
 def cmd_budget_objective(args: argparse.Namespace) -> int:
@@ -76,15 +83,17 @@ def cmd_budget_objective(args: argparse.Namespace) -> int:
             update(done, max(total, done + 1))
 
         try:
-            result = optimize_budget(cfg, offsets, Ts, settings, tick, fars, dts)
+            result = optimize_budget(cfg, offsets, Ts, settings, tick, fars, dts, k_signs(args))
         except PointError as exc:
             raise UserError(f"--objective budget: {exc}") from None
         update(done, done)
     if args.json:
-        print_json({"preset": cfg.name, "objective": "budget", **result.as_json()})
+        directions = {"k_signs": list(k_signs(args))}
+        print_json({"preset": cfg.name, "objective": "budget", **directions, **result.as_json()})
         return 0
     s, b = result.start, result.best
-    print(f"budget objective of {cfg.name} (systematic total, ppm of G):")
+    measured = "one k_eff direction" if args.one_direction else "k_eff reversed"
+    print(f"budget objective of {cfg.name} ({measured}; systematic total, ppm of G):")
     print(f"  start: {_where(s)}: {s.sys_ppm:.2f} ppm")
     print(f"  best:  {_where(b)}: {b.sys_ppm:.2f} ppm")
     print("  largest terms at the best point: " + ", ".join(f"{n} {p:.1f}" for n, p in b.top))

@@ -11,8 +11,10 @@ from pathlib import Path
 from gctl.cli.common import (
     UserError,
     add_config_options,
+    add_direction_option,
     add_json_option,
     apparatus_from_args,
+    k_signs,
     print_json,
     writable_dir,
 )
@@ -35,6 +37,7 @@ def register(msub: argparse._SubParsersAction) -> None:
     req.add_argument("--model-atoms", type=int, default=4000, help="atoms per cloud (default 4000)")
     req.add_argument("--top", type=int, default=TOP, help=f"terms printed (default {TOP})")
     req.add_argument("--plots", metavar="DIR", help="write requirements.png into DIR")
+    add_direction_option(req)
     req.set_defaults(func=cmd_requirements)
 
 
@@ -50,7 +53,8 @@ def cmd_requirements(args: argparse.Namespace) -> int:
     if out is not None:
         writable_dir(out, "--plots")
     atoms = args.model_atoms - args.model_atoms % 2
-    g = design_budget(cfg, AnalysisSettings(model_atoms=atoms, budget_atoms=min(atoms, 4000)))
+    settings = AnalysisSettings(model_atoms=atoms, budget_atoms=min(atoms, 4000))
+    g = design_budget(cfg, settings, k_signs=k_signs(args))
     if g.budget is None:
         raise UserError("the design budget has no terms (systematics off)")
     alloc = allocate(g.budget, args.target_ppm * 1e-6)
@@ -64,13 +68,15 @@ def cmd_requirements(args: argparse.Namespace) -> int:
             {
                 "preset": cfg.name,
                 "z0_m": cfg.interferometer.z0_m,
+                "k_signs": list(k_signs(args)),
                 **alloc.as_json(),
                 "plots": written,
             }
         )
         return 0
     print(
-        f"requirements of {cfg.name} for {args.target_ppm:g} ppm: stated total "
+        f"requirements of {cfg.name} for {args.target_ppm:g} ppm "
+        f"({'one k_eff direction' if args.one_direction else 'k_eff reversed'}): stated total "
         f"{alloc.stated_rel * 1e6:.2f} ppm, allowance {alloc.allowance_rel * 1e6:.2f} ppm a "
         f"term, allocated total {alloc.allocated_rel * 1e6:.2f} ppm, every term at today's "
         f"metrology {alloc.floor_rel * 1e6:.2f} ppm"

@@ -194,10 +194,12 @@ def _print_estimate(args: argparse.Namespace, workers: int) -> None:
     """The study's rough duration, first (gctl.studies.blind.estimate_s), with the load."""
     import os
 
+    from gctl.sequencer.plan import load_plan
     from gctl.studies.blind import estimate_s
 
+    directions = 2 if load_plan(None)[0].measurement.k_reversal else 1  # the study's plan
     seconds = estimate_s(
-        args.campaigns, args.shots, args.atoms, args.jacobian_atoms, workers, args.batch
+        args.campaigns, args.shots, args.atoms, args.jacobian_atoms, workers, args.batch, directions
     )
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else 0.0
     busy = (

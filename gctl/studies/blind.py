@@ -79,22 +79,32 @@ class StudyStoppedError(UserError):
 
 
 # Seconds of one campaign on one worker (a rough model, from the studies of docs/analysis.md
-# on this 2-vCPU VM: 95 s at 10 000 shots, 2000 + 32 x 200 atoms; 360 s at 10 000 shots,
-# 10 000 + 32 x 1000 atoms; 274 s at 150 000 shots, 2000 + 32 x 200 atoms): a fixed part, per
-# rig atom of a table (the nominal ones and 32 per Jacobian atom) and per shot.
+# on this 2-vCPU VM, one k_eff direction: 95 s at 10 000 shots, 2000 + 32 x 200 atoms; 360 s at
+# 10 000 shots, 10 000 + 32 x 1000 atoms; 274 s at 150 000 shots, 2000 + 32 x 200 atoms): a
+# fixed part, per rig atom of a direction's tables (the nominal ones and 32 per Jacobian atom)
+# and per shot. A campaign with k reversal (the default plan) builds the rig's tables once per
+# direction; on this path that is scaled, not measured.
 FIXED_S, PER_TABLE_ATOM_S, PER_SHOT_S = 16.0, 7.9e-3, 1.3e-3
-# The batch path (--batch; the 100-campaign studies of docs/analysis.md, 2026-12-25: 72 s per
-# campaign and worker for config1-design at 150 000 shots, 10 000 + 32 x 1000 atoms, of which
-# ~7 s the shots): the rig's maps and tables, the analysis, and the shots, no Zenoh.
-BATCH_FIXED_S, BATCH_PER_TABLE_ATOM_S, BATCH_PER_SHOT_S = 20.0, 1.1e-3, 5e-5
+# The batch path (--batch), measured with k reversal on the magnetised rig (2026-12-25,
+# config1-design, 150 000 shots, 10 000 + 32 x 1000 atoms, 2 workers: 216 s per campaign and
+# worker; profiled: 60 % the rig's arm phases, 20 % its source-mass magnetism, 9 % the analysis,
+# ~4 % the shots): the rig's maps and tables per direction, the analysis, and the shots, no Zenoh.
+BATCH_FIXED_S, BATCH_PER_TABLE_ATOM_S, BATCH_PER_SHOT_S = 20.0, 2.2e-3, 5e-5
 
 
 def estimate_s(
-    n: int, shots: int, atoms: int, jacobian_atoms: int, workers: int, batch: bool = False
+    n: int,
+    shots: int,
+    atoms: int,
+    jacobian_atoms: int,
+    workers: int,
+    batch: bool = False,
+    k_directions: int = 2,
 ) -> float:
     """Rough wall time of a study of ``n`` campaigns on ``workers`` workers (``FIXED_S``...;
-    ``batch``: the batch path's ``BATCH_FIXED_S``...)."""
-    table_atoms = atoms + 32 * jacobian_atoms
+    ``batch``: the batch path's ``BATCH_FIXED_S``...), each campaign measuring
+    ``k_directions`` k_eff directions (2: the default plan reverses k_eff)."""
+    table_atoms = k_directions * (atoms + 32 * jacobian_atoms)
     if batch:
         one = BATCH_FIXED_S + BATCH_PER_TABLE_ATOM_S * table_atoms + BATCH_PER_SHOT_S * shots
     else:

@@ -244,7 +244,8 @@ def test_ctrl_c_stops_a_study_and_its_campaigns(tmp_path: Path) -> None:
 
 def test_the_time_estimate_is_near_the_measured_studies() -> None:
     """The rough model against the wall times measured (docs/analysis.md's table, and the ~1 h
-    of the README's command reported in issue 30; the batch path's studies), within 30 %."""
+    of the README's command reported in issue 30, one k_eff direction; the batch path's studies
+    with k reversal, the default plan's), within 30 %."""
     from gctl.studies.blind import estimate_s
 
     measured = [  # campaigns, shots, atoms, Jacobian atoms, workers, wall s
@@ -254,10 +255,10 @@ def test_the_time_estimate_is_near_the_measured_studies() -> None:
         (20, 10_000, 10_000, 1000, 2, 3600.0),
     ]
     for n, shots, atoms, jac, workers, wall in measured:
-        assert estimate_s(n, shots, atoms, jac, workers) == pytest.approx(wall, rel=0.3)
-    batch = [  # --batch: the 100-campaign studies of docs/analysis.md (2026-12-25)
-        (100, 150_000, 10_000, 1000, 2, 3692.0),  # config1-design
-        (100, 150_000, 10_000, 1000, 2, 3162.0),  # config2-design, the magnetised rig
+        one_direction = estimate_s(n, shots, atoms, jac, workers, k_directions=1)
+        assert one_direction == pytest.approx(wall, rel=0.3)
+    batch = [  # --batch, k reversal, the magnetised rig, config1-design (2026-12-25)
+        (2, 150_000, 10_000, 1000, 2, 221.6),
     ]
     for n, shots, atoms, jac, workers, wall in batch:
         assert estimate_s(n, shots, atoms, jac, workers, batch=True) == pytest.approx(wall, rel=0.3)

@@ -151,6 +151,7 @@ def test_model_budget_cli_lists_every_term() -> None:
             "2000",
             "--set",
             "optics.enabled=true",
+            "--one-direction",
             "--json",
         ],
         capture_output=True,
@@ -159,6 +160,7 @@ def test_model_budget_cli_lists_every_term() -> None:
         timeout=300,
     )
     data = json.loads(out.stdout)
+    assert data["k_signs"] == [1]
     groups = {t["group"] for t in data["budget"]}
     assert {
         "clouds",

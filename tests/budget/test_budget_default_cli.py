@@ -37,6 +37,12 @@ def test_default_budget_is_the_design_point_with_far_and_air_terms() -> None:
     design = load_apparatus("config1-design")
     assert data["preset"] == "config1-design"
     assert data["z0_m"] == pytest.approx(design.interferometer.z0_m, rel=1e-12, abs=0)
+    # the default plan's measurement: k_eff reversed, where the pulse's eddy currents (1596
+    # ppm on one direction: tests/model/test_eddy.py) cancel to about a ppm
+    assert data["k_signs"] == [1, -1]
+    eddy = next(t for t in data["budget"] if t["term"] == "magnetic: short-coil eddy currents")
+    assert 0.1 < eddy["contribution_ppm"] < 5.0
+    assert data["budget_sys_ppm"] < 100.0
     rows = {t["term"]: t for t in data["budget"]}
     for name in NEW_TERMS:
         assert rows[name]["sigma"] > 0, name

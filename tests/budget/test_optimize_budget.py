@@ -93,6 +93,7 @@ def far_axis() -> tuple[BudgetOptimum, dict[float, Budget], dict[float, float]]:
         g = design_budget(
             load_apparatus("config1-design", overrides=[f"source_mass.positions.far.dz_m={dz}"]),
             SETTINGS,
+            k_signs=(1, -1),  # the optimizer's default: k_eff reversed, as the default plan
         )
         assert g.budget is not None
         budgets[dz], totals[dz] = g.budget, g.sys_rel * 1e6
@@ -113,12 +114,14 @@ def test_the_far_axis_is_the_budget_at_each_far_position(
 def test_the_best_point_is_the_grid_minimum(
     far_axis: tuple[BudgetOptimum, dict[float, Budget], dict[float, float]],
 ) -> None:
-    """The best point is the smallest total evaluated (start and grid), here not the config's
-    far dz: the far axis is searched, not only z0 and T."""
+    """The best point is the smallest total evaluated (start and grid), at the far dz of the
+    smallest independent total: the far axis is searched, not only z0 and T (k_eff reversed,
+    the config's 2 m is the best of 1, 2, 3 m at its own stationary z0: 67.9, 65.4, 66.3 ppm)."""
     result, _, totals = far_axis
     assert result.best == min([result.start, *result.grid], key=lambda p: p.sys_ppm)
     assert result.best.sys_ppm == pytest.approx(min(totals.values()), rel=1e-9)
-    assert result.best.far_dz_m != result.start.far_dz_m
+    assert result.best.far_dz_m == min(totals, key=lambda dz: totals[dz])
+    assert max(totals.values()) - min(totals.values()) > 1.0  # the far place matters (ppm)
 
 
 def test_the_far_terms_shrink_as_the_far_mass_goes_farther(
@@ -204,7 +207,13 @@ def test_every_row_with_an_edge_minimum_is_extended(monkeypatch: pytest.MonkeyPa
     z0 = cfg.interferometer.z0_m
 
     def fake(
-        c: object, z0_m: float, T_s: float, s: object, far: object = None, dt: object = None
+        c: object,
+        z0_m: float,
+        T_s: float,
+        s: object,
+        far: object = None,
+        dt: object = None,
+        k_signs: object = (1, -1),
     ) -> opt.BudgetPoint:
         dz_mm = (z0_m - z0) * 1e3
         ppm = 10.0 + dz_mm**2 if T_s == 0.2 else 2.0 + (dz_mm - 5.0) ** 2

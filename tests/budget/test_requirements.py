@@ -65,6 +65,11 @@ def test_requirements_cli(preset: str) -> None:
     )
     doc = json.loads(out.stdout)
     assert doc["target_ppm"] == 10 and doc["stated_total_ppm"] > 10
+    # the default plan's measurement, k_eff reversed: the pulse's eddy currents (1596 and
+    # 21 580 ppm on one direction) are left at their two directions' residual (docs/budget.md)
+    assert doc["k_signs"] == [1, -1]
+    eddy = next(t for t in doc["terms"] if t["term"] == "magnetic: short-coil eddy currents")
+    assert eddy["stated_ppm"] < 100.0
     names = {t["term"] for t in doc["terms"]}
     assert {"metrology: length scale", "weighing calibration"} <= names
     if doc["feasible"]:
