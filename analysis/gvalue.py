@@ -236,13 +236,22 @@ def extract_g(
     model: CampaignModel, d_by_k: dict[int, tuple[float, float, float, float]]
 ) -> GResult:
     """G from the measured far-minus-close differences ``{k: (D, sigma_D, nu_C, nu_F)}``,
-    combined over k_eff directions by inverse variance; D corrected for the source mass's
+    combined over k_eff directions by their plain mean, the k-reversal half-sum (a phase that
+    does not change sign with k_eff, Phi_B of the source mass's magnetism and of the pulse's
+    eddy currents, cancels in it as far as the directions' S0 are equal, whatever their
+    statistical errors: inverse-variance weights w_k would leave (w+ - w-) / (w+ + w-) of it,
+    24 ppm of config1-design's 1596 ppm eddy term on average over a 20-campaign study,
+    docs/analysis.md); sigma_stat^2 = sum_k sigma_k^2 / n^2; D corrected for the source mass's
     stated susceptibilities (G = -G0 (D + delta) / S0, CampaignModel.magnetic_delta_rad), S0
     for the detected fringe (analysis.budget.optics) when the config's optics are enabled, and
     the budget of every stated uncertainty (analysis.budget)."""
     g0 = model.cfg.constants.G_m3_kg_s2
     st = model.settings
-    per_k, plain, raw, weights, dirs, s0s, ds, dstd = {}, {}, {}, {}, {}, [], [], []
+    per_k, plain, raw, weights, dirs = {}, {}, {}, {}, {}
+    s0s: list[float] = []
+    ds: list[float] = []
+    dstd: list[float] = []
+    var_k: list[float] = []
     for k, (d, sd, nu_c, nu_f) in d_by_k.items():
         s0 = model.source_rad(k, "close") - model.source_rad(k, "far")
         factor = model.optics_factor(k, nu_c, nu_f, s0)
@@ -264,7 +273,8 @@ def extract_g(
         plain[k] = -g0 * (d + model.magnetic_delta_rad(k)) / s0
         raw[k] = -g0 * d / s0
         per_k[k] = plain[k] / factor
-        weights[k] = 1.0 / (g0 * sd / abs(s0 * factor)) ** 2
+        weights[k] = 1.0  # the half-sum (docstring)
+        var_k.append((g0 * sd / abs(s0 * factor)) ** 2)
         s0s.append(s0)
         ds.append(d)
         dstd.append(sd)
@@ -272,7 +282,7 @@ def extract_g(
     g = sum(per_k[k] * weights[k] for k in per_k) / wsum
     g_plain = sum(plain[k] * weights[k] for k in per_k) / wsum
     g_raw = sum(raw[k] * weights[k] for k in per_k) / wsum
-    stat_rel = (1.0 / math.sqrt(wsum)) / abs(g)
+    stat_rel = math.sqrt(sum(var_k)) / wsum / abs(g)
     # the same parameters act on every k direction; G is the weighted mean, so its sensitivity
     # is the weighted mean of the per-k sensitivities (relative, per unit)
     budget = None

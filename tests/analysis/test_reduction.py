@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -184,3 +186,37 @@ def test_extract_g_corrects_the_stated_susceptibility() -> None:
     chi_terms = [t for t in result.budget.terms if t.name.endswith(" susceptibility")]
     budget_rel = sum(t.value * t.sensitivity for t in chi_terms)
     assert budget_rel == pytest.approx(effect_rel, rel=0.05, abs=0)
+
+
+def test_the_k_directions_are_combined_by_their_half_sum() -> None:
+    """With k reversal G is the plain mean of the two directions' G, sigma_stat^2 = (sigma_+^2
+    + sigma_-^2) / 4 (sigma_k = G0 sigma_D / |S0_k|), whatever their statistical errors; so a
+    phase that does not change sign with k_eff (delta added to both D: the eddy currents' Phi_B)
+    cancels but for the directions' S0 asymmetry, where inverse-variance weights 9:1 (errors 1:3)
+    would keep 80 % of it."""
+    cfg = load_apparatus("config1-design")
+    model = CampaignModel(cfg, AnalysisSettings(model_atoms=500, systematics=False))
+    g0 = cfg.constants.G_m3_kg_s2
+    s0 = {k: model.source_rad(k, "close") - model.source_rad(k, "far") for k in (1, -1)}
+    sd = {1: 1e-7, -1: 3e-7}
+    nu = {k: (model.model(k).delta_nu0_hz("close"), model.model(k).delta_nu0_hz("far")) for k in s0}
+
+    def measured(delta_rad: float) -> dict[int, tuple[float, float, float, float]]:
+        return {k: (-s0[k] + delta_rad, sd[k], *nu[k]) for k in s0}
+
+    clean = extract_g(model, measured(0.0))
+    assert clean.G_m3_kg_s2 == pytest.approx(
+        (clean.per_k[1] + clean.per_k[-1]) / 2, rel=1e-12, abs=0
+    )
+    sigma = [g0 * sd[k] / abs(s0[k]) for k in (1, -1)]
+    assert clean.stat_rel == pytest.approx(
+        math.hypot(*sigma) / 2 / clean.G_m3_kg_s2, rel=1e-12, abs=0
+    )
+    delta = 1e-3 * abs(s0[1])  # a 1e-3 of G bias on each direction, of opposite signs
+    biased = extract_g(model, measured(delta))
+    one_direction = abs(biased.per_k[1] / clean.per_k[1] - 1)
+    assert one_direction == pytest.approx(1e-3, rel=0.05)
+    residual = abs(biased.G_m3_kg_s2 / clean.G_m3_kg_s2 - 1)
+    asymmetry = abs(s0[1] + s0[-1]) / abs(s0[1])  # the directions' S0 differ by this
+    assert residual < 1e-3 * (asymmetry + 1e-6) * 2
+    assert residual < 0.05 * one_direction
