@@ -86,10 +86,11 @@ class StudyStoppedError(UserError):
 # direction; on this path that is scaled, not measured.
 FIXED_S, PER_TABLE_ATOM_S, PER_SHOT_S = 16.0, 7.9e-3, 1.3e-3
 # The batch path (--batch), measured with k reversal on the magnetised rig (2026-12-25,
-# config1-design, 150 000 shots, 10 000 + 32 x 1000 atoms, 2 workers: 216 s per campaign and
-# worker; profiled: 60 % the rig's arm phases, 20 % its source-mass magnetism, 9 % the analysis,
-# ~4 % the shots): the rig's maps and tables per direction, the analysis, and the shots, no Zenoh.
-BATCH_FIXED_S, BATCH_PER_TABLE_ATOM_S, BATCH_PER_SHOT_S = 20.0, 2.2e-3, 5e-5
+# config1-design, 150 000 shots, 10 000 + 32 x 1000 atoms, 2 workers: 149 s per campaign and
+# worker on a quiet machine, 187-221 s beside other work; profiled: 60 % the rig's arm phases,
+# 20 % its source-mass magnetism, 9 % the analysis, ~4 % the shots): the rig's maps and tables
+# per direction, the analysis, and the shots, no Zenoh.
+BATCH_FIXED_S, BATCH_PER_TABLE_ATOM_S, BATCH_PER_SHOT_S = 20.0, 1.8e-3, 5e-5
 
 
 def estimate_s(

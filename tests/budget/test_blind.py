@@ -259,7 +259,8 @@ def test_the_time_estimate_is_near_the_measured_studies() -> None:
         assert one_direction == pytest.approx(wall, rel=0.3)
     batch = [  # --batch, k reversal, the magnetised rig, config1-design (2026-12-25)
         (2, 150_000, 10_000, 1000, 2, 221.6),
-        (20, 150_000, 10_000, 1000, 2, 1901.3),
+        (20, 150_000, 10_000, 1000, 2, 1901.3),  # beside other work
+        (20, 150_000, 10_000, 1000, 2, 1516.3),  # quiet
     ]
     for n, shots, atoms, jac, workers, wall in batch:
         assert estimate_s(n, shots, atoms, jac, workers, batch=True) == pytest.approx(wall, rel=0.3)
