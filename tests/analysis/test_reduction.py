@@ -205,13 +205,11 @@ def test_the_k_directions_are_combined_by_their_half_sum() -> None:
         return {k: (-s0[k] + delta_rad, sd[k], *nu[k]) for k in s0}
 
     clean = extract_g(model, measured(0.0))
-    assert clean.G_m3_kg_s2 == pytest.approx(
-        (clean.per_k[1] + clean.per_k[-1]) / 2, rel=1e-12, abs=0
-    )
+    half_sum = (clean.per_k[1] + clean.per_k[-1]) / 2
+    assert clean.G_m3_kg_s2 == pytest.approx(half_sum, rel=1e-12, abs=0)
     sigma = [g0 * sd[k] / abs(s0[k]) for k in (1, -1)]
-    assert clean.stat_rel == pytest.approx(
-        math.hypot(*sigma) / 2 / clean.G_m3_kg_s2, rel=1e-12, abs=0
-    )
+    stat_rel = math.hypot(*sigma) / 2 / clean.G_m3_kg_s2
+    assert clean.stat_rel == pytest.approx(stat_rel, rel=1e-12, abs=0)
     delta = 1e-3 * abs(s0[1])  # a 1e-3 of G bias on each direction, of opposite signs
     biased = extract_g(model, measured(delta))
     one_direction = abs(biased.per_k[1] / clean.per_k[1] - 1)
