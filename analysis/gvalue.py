@@ -247,7 +247,7 @@ def extract_g(
     the budget of every stated uncertainty (analysis.budget)."""
     g0 = model.cfg.constants.G_m3_kg_s2
     st = model.settings
-    per_k, plain, raw, weights, dirs = {}, {}, {}, {}, {}
+    per_k, plain, raw, dirs = {}, {}, {}, {}
     s0s: list[float] = []
     ds: list[float] = []
     dstd: list[float] = []
@@ -273,27 +273,26 @@ def extract_g(
         plain[k] = -g0 * (d + model.magnetic_delta_rad(k)) / s0
         raw[k] = -g0 * d / s0
         per_k[k] = plain[k] / factor
-        weights[k] = 1.0  # the half-sum (docstring)
         var_k.append((g0 * sd / abs(s0 * factor)) ** 2)
         s0s.append(s0)
         ds.append(d)
         dstd.append(sd)
-    wsum = sum(weights.values())
-    g = sum(per_k[k] * weights[k] for k in per_k) / wsum
-    g_plain = sum(plain[k] * weights[k] for k in per_k) / wsum
-    g_raw = sum(raw[k] * weights[k] for k in per_k) / wsum
-    stat_rel = math.sqrt(sum(var_k)) / wsum / abs(g)
-    # the same parameters act on every k direction; G is the weighted mean, so its sensitivity
-    # is the weighted mean of the per-k sensitivities (relative, per unit)
+    n = len(per_k)
+    g = sum(per_k.values()) / n  # the half-sum (docstring)
+    g_plain = sum(plain.values()) / n
+    g_raw = sum(raw.values()) / n
+    stat_rel = math.sqrt(sum(var_k)) / n / abs(g)
+    # the same parameters act on every k direction; G is the directions' mean, so its
+    # sensitivity is the mean of the per-k sensitivities (relative, per unit)
     budget = None
     corrections: dict[str, float] = {}
     radial = None
     if dirs:
-        radial = sum(weights[k] * model.radial_shift_rel(k) for k in dirs) / wsum
-        terms = weighted_terms([(weights[k], dirs[k].terms) for k in dirs])
+        radial = sum(model.radial_shift_rel(k) for k in dirs) / n
+        terms = weighted_terms([(1.0, dirs[k].terms) for k in dirs])
         budget = Budget(terms, tuple(model.cfg.tolerances.correlations))
         for name in dirs[next(iter(dirs))].corrections_rel:
-            corrections[name] = sum(weights[k] * dirs[k].corrections_rel[name] for k in dirs) / wsum
+            corrections[name] = sum(dirs[k].corrections_rel[name] for k in dirs) / n
     return GResult(
         g,
         stat_rel,
